@@ -1,0 +1,46 @@
+# The study's entry points. `make repro` and `make test` each create (or reuse)
+# the project virtual environment in .venv, install the pinned stack, register
+# the Jupyter kernel papermill runs ("cdpc"), and then do their job.
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.cdpc-installed
+# Stage commands in dvc.yaml call `python`: make it this environment's, as if activated.
+export PATH := $(abspath $(BIN)):$(PATH)
+export MUJOCO_GL ?= egl
+export PYOPENGL_PLATFORM ?= egl
+
+.PHONY: setup repro test lab smoke paper clean-venv
+
+$(STAMP): pyproject.toml requirements.lock scripts/install_system_deps.sh
+	bash scripts/install_system_deps.sh
+	@$(PYTHON) -c 'import sys; assert sys.version_info[:2] == (3, 11), "cdpc needs Python 3.11, found " + sys.version.split()[0]'
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade "pip==26.3"
+	$(BIN)/python -m pip install --quiet -c requirements.lock -e .
+	$(BIN)/python -m ipykernel install --sys-prefix --name cdpc --display-name "Python (cdpc)"
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+## The main job: the whole pipeline on the profile in params.yaml (default: laptop scale).
+repro: $(STAMP)
+	$(BIN)/dvc repro
+
+## The test suite (smoke profile; under 10 minutes on 2 cores).
+test: $(STAMP)
+	$(BIN)/python -m pytest
+
+## JupyterLab with the project kernel; notebooks/*.py open as notebooks through jupytext.
+lab: $(STAMP)
+	$(BIN)/jupyter lab notebooks/
+
+## Run the pipeline as a DVC experiment with a profile's overrides.
+smoke: $(STAMP)
+	$(BIN)/cdpc-profile smoke
+paper: $(STAMP)
+	$(BIN)/cdpc-profile paper
+
+clean-venv:
+	rm -rf $(VENV)

@@ -1,0 +1,260 @@
+"""Parse and validate params.yaml: the one place that knows the parameters' schema.
+
+Every stage validates the whole file before it computes anything, so a typo fails in a
+second with one line that names the key, the bad value and what is allowed, and no
+output is touched. Library modules never read params.yaml; they take arguments.
+
+Profiles (profiles/<name>.yaml) are partial overrides of params.yaml: `load(path,
+profile="smoke")` merges one in before validating.
+
+    python -m cdpc.config check [params.yaml] [--profile smoke]
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import dataclasses
+import difflib
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import yaml
+
+from cdpc.envs.pairs import PAIR_NAMES
+
+PROFILES_DIR = "profiles"
+
+
+class ParamsError(ValueError):
+    """A parameter that is missing, misspelled, of the wrong type or out of range."""
+
+
+# --------------------------------------------------------------------------- rules
+
+
+@dataclass(frozen=True)
+class Rule:
+    """What one parameter must be: a type, a check, and the words for the error."""
+
+    types: tuple[type, ...]
+    expected: str
+    check: Callable[[Any], bool] = lambda value: True
+
+
+def integer(minimum: int = 0) -> Rule:
+    return Rule((int,), f"an integer >= {minimum}", lambda v: v >= minimum)
+
+
+def real(minimum: float = 0.0, *, strict: bool = False) -> Rule:
+    if strict:
+        return Rule((int, float), f"a number > {minimum}", lambda v: v > minimum)
+    return Rule((int, float), f"a number >= {minimum}", lambda v: v >= minimum)
+
+
+def probability() -> Rule:
+    return Rule((int, float), "a probability in [0, 1]", lambda v: 0.0 <= v <= 1.0)
+
+
+def one_of(*choices: str) -> Rule:
+    return Rule((str,), f"one of {', '.join(choices)}", lambda v: v in choices)
+
+
+def names_from(choices: tuple[str, ...]) -> Rule:
+    return Rule(
+        (list,),
+        f"a non-empty list of distinct names from: {', '.join(choices)}",
+        lambda v: bool(v) and len(set(v)) == len(v) and all(name in choices for name in v),
+    )
+
+
+def param(rule: Rule, doc: str) -> Any:
+    return field(metadata={"rule": rule, "doc": doc})
+
+
+# ------------------------------------------------------------------------ sections
+
+
+@dataclass(frozen=True)
+class GridworldParams:
+    """The CII gridworld of Fig. 1 / App. A (stage `gridworld`)."""
+
+    seed: int = param(integer(0), "seed of the random trajectories and decoder initialisations")
+    trajectories: str = param(
+        one_of("self_avoiding", "random"),
+        "labelled target trajectories: every self-avoiding start-to-goal path, or random walks",
+    )
+    n_random_trajectories: int = param(integer(2), "number of random walks (trajectories: random)")
+    random_horizon: int = param(integer(1), "steps of each random walk (trajectories: random)")
+    n_inits: int = param(integer(1), "random initialisations of the learned tabular decoder")
+    steps: int = param(integer(1), "gradient steps of each learned decoder")
+    lr: float = param(real(0.0, strict=True), "Adam learning rate of the learned decoder")
+    init_scale: float = param(real(0.0), "std of the random initial decoder logits")
+    dcc_weight: float = param(real(0.0), "weight of the dynamics-cycle loss (beta_1 of Eq. 5)")
+    marginal_weight: float = param(real(0.0), "weight of the decoded-marginal term (DCC's GAN)")
+    entropy_start: float = param(real(0.0), "initial weight of the annealed entropy bonus")
+    anneal_fraction: float = param(probability(), "share of the steps over which the bonus falls to 0")
+
+
+@dataclass(frozen=True)
+class StudyParams:
+    """Which domain pairs and how many seeds the MuJoCo/robosuite stages run."""
+
+    tasks: list = param(names_from(PAIR_NAMES), "domain pairs (cdpc.envs.pair names)")
+    seeds: int = param(integer(1), "independent seeds of every learning stage")
+
+
+@dataclass(frozen=True)
+class DataParams:
+    """The target dataset D_tar (read by the data stages)."""
+
+    transitions: int = param(integer(1), "size of D_tar in transitions (paper: 5e5)")
+    expert_ratio: float = param(probability(), "share of target-expert trajectories (alpha)")
+
+
+@dataclass(frozen=True)
+class Params:
+    gridworld: GridworldParams
+    study: StudyParams
+    data: DataParams
+
+
+SECTIONS: dict[str, type] = {"gridworld": GridworldParams, "study": StudyParams, "data": DataParams}
+
+
+# ----------------------------------------------------------------------- parsing
+
+
+def _suggest(name: str, known: list[str]) -> str:
+    close = difflib.get_close_matches(name, known, n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def _type_ok(value: Any, types: tuple[type, ...]) -> bool:
+    # YAML's `true` is a bool, and bool is an int in Python: never accept it as a number.
+    if isinstance(value, bool):
+        return bool in types
+    return isinstance(value, types)
+
+
+def _parse_section(cls: type, raw: Any, where: str, source: str) -> Any:
+    if not isinstance(raw, dict):
+        raise ParamsError(f"{source}: {where} must be a mapping of keys, got {raw!r}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    for key in raw:
+        if key not in fields:
+            raise ParamsError(
+                f"{source}: unknown key {where}.{key}{_suggest(str(key), list(fields))}; "
+                f"allowed keys: {', '.join(fields)}"
+            )
+    values = {}
+    for name, f in fields.items():
+        if name not in raw:
+            raise ParamsError(f"{source}: missing key {where}.{name} ({f.metadata['doc']})")
+        value = raw[name]
+        rule: Rule = f.metadata["rule"]
+        if not _type_ok(value, rule.types) or not rule.check(value):
+            raise ParamsError(f"{source}: {where}.{name} = {value!r} is not allowed: expected {rule.expected}")
+        values[name] = value
+    return cls(**values)
+
+
+def parse(raw: Any, source: str = "params.yaml") -> Params:
+    """Validate a params mapping (as read from YAML) into typed, frozen sections."""
+    if not isinstance(raw, dict):
+        raise ParamsError(f"{source}: expected a mapping of sections, got {type(raw).__name__}")
+    for key in raw:
+        if key not in SECTIONS:
+            raise ParamsError(
+                f"{source}: unknown section {key!r}{_suggest(str(key), list(SECTIONS))}; "
+                f"allowed sections: {', '.join(SECTIONS)}"
+            )
+    parsed = {}
+    for name, cls in SECTIONS.items():
+        if name not in raw:
+            raise ParamsError(f"{source}: missing section {name!r}")
+        parsed[name] = _parse_section(cls, raw[name], name, source)
+    return Params(**parsed)
+
+
+def merge(base: dict, override: dict) -> dict:
+    """Deep-merge `override` into a copy of `base` (mappings merge, everything else replaces)."""
+    out = copy.deepcopy(base)
+    for key, value in override.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = merge(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def read_yaml(path: str | Path) -> Any:
+    path = Path(path)
+    if not path.is_file():
+        raise ParamsError(f"{path}: file not found")
+    try:
+        return yaml.safe_load(path.read_text())
+    except yaml.YAMLError as err:
+        raise ParamsError(f"{path}: not valid YAML: {err}".replace("\n", " ")) from None
+
+
+def profile_names(root: str | Path) -> list[str]:
+    return sorted(p.stem for p in (Path(root) / PROFILES_DIR).glob("*.yaml"))
+
+
+def profile_overrides(root: str | Path, profile: str) -> dict:
+    names = profile_names(root)
+    if profile not in names:
+        raise ParamsError(f"unknown profile {profile!r}; known profiles: default, {', '.join(names)}")
+    overrides = read_yaml(Path(root) / PROFILES_DIR / f"{profile}.yaml") or {}
+    if not isinstance(overrides, dict):
+        raise ParamsError(f"{PROFILES_DIR}/{profile}.yaml: expected a mapping of sections")
+    return overrides
+
+
+def load_raw(path: str | Path = "params.yaml", profile: str | None = None) -> dict:
+    """params.yaml as a plain dict, with a profile's overrides merged in if one is named."""
+    path = Path(path)
+    raw = read_yaml(path)
+    if profile not in (None, "default"):
+        raw = merge(raw, profile_overrides(path.parent, profile))
+    return raw
+
+
+def load(path: str | Path = "params.yaml", profile: str | None = None) -> Params:
+    source = str(path) if profile in (None, "default") else f"{path} + profile {profile}"
+    return parse(load_raw(path, profile), source)
+
+
+def section_dict(params: Params, section: str) -> dict:
+    return dataclasses.asdict(getattr(params, section))
+
+
+def validate_section(section: str, values: dict) -> Any:
+    """Validate one section given as keyword values (the notebooks' parameters cell)."""
+    cls = SECTIONS.get(section)
+    if cls is None:
+        raise ParamsError(f"unknown section {section!r}; allowed sections: {', '.join(SECTIONS)}")
+    return _parse_section(cls, values, section, "notebook parameters")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m cdpc.config", description=__doc__.split("\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    check = sub.add_parser("check", help="validate params.yaml (and a profile)")
+    check.add_argument("path", nargs="?", default="params.yaml")
+    check.add_argument("--profile", default=None)
+    args = parser.parse_args(argv)
+    try:
+        load(args.path, args.profile)
+    except ParamsError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    print(f"{args.path}: ok" + (f" (profile {args.profile})" if args.profile else ""))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

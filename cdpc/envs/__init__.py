@@ -1,0 +1,14 @@
+"""Source and target domains of the paper (see README, "Environments").
+
+Rendering is headless: MUJOCO_GL defaults to EGL (set MUJOCO_GL=osmesa where EGL is
+missing). It must be chosen before mujoco is first imported, hence here.
+"""
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+
+from cdpc.envs.pairs import DomainPair, pair, pair_names  # noqa: E402
+
+__all__ = ["DomainPair", "pair", "pair_names"]

@@ -1,0 +1,163 @@
+"""One figure style for the whole study, and the figures themselves.
+
+Every figure function takes tidy data (pandas DataFrames or plain arrays computed by the
+method) and returns a matplotlib Figure, so a figure can be redrawn from the stored
+metrics alone. `save` writes PNG and PDF atomically.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # headless: figures are files
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+from matplotlib.patches import FancyArrowPatch, Rectangle
+
+from cdpc.io import atomic_path
+
+# Okabe–Ito: readable by colour-blind readers, distinct in greyscale print.
+PALETTE = {
+    "CDPC": "#0072B2",
+    "DCC": "#D55E00",
+    "CMD": "#009E73",
+    "CAT-TR": "#CC79A7",
+    "SAC-Off-TR": "#E69F00",
+    "SAC-Off-RM": "#56B4E9",
+    "BC": "#999999",
+    "expert": "#000000",
+}
+OUTCOME_COLORS = {
+    "true correspondence": "#009E73",
+    "CII twin (transpose)": "#D55E00",
+    "other": "#BBBBBB",
+}
+TREASURE_COLOR = "#E69F00"
+GOAL_COLOR = "#009E73"
+
+
+def apply_style() -> None:
+    plt.rcParams.update(
+        {
+            "figure.dpi": 110,
+            "savefig.dpi": 200,
+            "savefig.bbox": "tight",
+            "font.size": 10,
+            "axes.titlesize": 11,
+            "axes.labelsize": 10,
+            "axes.spines.top": False,
+            "axes.spines.right": False,
+            "axes.grid": False,
+            "legend.frameon": False,
+            "pdf.fonttype": 42,  # embed TrueType: text stays text in the PDF
+        }
+    )
+
+
+def save(fig: plt.Figure, stem: str | os.PathLike) -> list[Path]:
+    """Write `stem`.png and `stem`.pdf (atomically); return the paths."""
+    written = []
+    for suffix in (".png", ".pdf"):
+        path = Path(stem).with_suffix(suffix)
+        with atomic_path(path) as tmp:
+            # The PDF backend picks its format from the file name, so name it explicitly.
+            fig.savefig(tmp, format=suffix[1:])
+        written.append(path)
+    return written
+
+
+# ----------------------------------------------------------------- gridworld
+
+
+def draw_grid(ax, world, labels: list[str], path: np.ndarray | None = None, color: str = "#0072B2", title: str = "") -> None:
+    """A grid with a label in each cell, treasure and goal marked, and a path as arrows."""
+    n = world.size
+    for s in range(world.n_states):
+        r, c = world.cells[s]
+        face = {world.treasure: TREASURE_COLOR, world.goal: GOAL_COLOR}.get(s, "white")
+        ax.add_patch(Rectangle((c, n - 1 - r), 1, 1, facecolor=face, alpha=0.25 if face != "white" else 1, edgecolor="#444444"))
+        # The label sits in the top-left corner, clear of the arrows through the centres.
+        ax.text(c + 0.06, n - 1 - r + 0.86, labels[s], ha="left", va="center", fontsize=8, family="monospace")
+    tr, tc = world.cells[world.treasure]
+    gr, gc = world.cells[world.goal]
+    ax.text(tc + 0.5, n - 1 - tr + 0.1, "treasure +0.5", ha="center", fontsize=7, color="#8a5a00")
+    ax.text(gc + 0.5, n - 1 - gr + 0.1, "goal +1", ha="center", fontsize=7, color="#006b4e")
+    ax.text(0.3, n - 1 + 0.1, "start", ha="center", fontsize=7, color="#444444")
+    if path is not None:
+        # Right of and below the centre, so vertical arrows miss the labels.
+        centres = [(world.cells[s][1] + 0.7, n - 1 - world.cells[s][0] + 0.42) for s in path]
+        for (x0, y0), (x1, y1) in zip(centres[:-1], centres[1:]):
+            ax.add_patch(FancyArrowPatch((x0, y0), (x1, y1), arrowstyle="-|>", mutation_scale=14, lw=2.2, color=color, shrinkA=9, shrinkB=9))
+    ax.set_xlim(0, n)
+    ax.set_ylim(0, n)
+    ax.set_aspect("equal")
+    ax.axis("off")
+    ax.set_title(title)
+
+
+def plot_cii_example(world, trajectory: np.ndarray, decoded: list[tuple[str, np.ndarray, float]]) -> plt.Figure:
+    """Fig. 1: a target trajectory τ and its decodings by φ_α and φ_β, with their returns."""
+    fig, axes = plt.subplots(1, 1 + len(decoded), figsize=(3.3 * (1 + len(decoded)), 3.6))
+    target_labels = [world.binary_label(s) for s in range(world.n_states)]
+    source_labels = [world.decimal_label(s) for s in range(world.n_states)]
+    draw_grid(axes[0], world, target_labels, trajectory, color="#444444", title="target domain (binary): τ")
+    colors = ["#0072B2", "#D55E00", "#CC79A7"]
+    for ax, (name, states, ret), color in zip(axes[1:], decoded, colors):
+        draw_grid(ax, world, source_labels, states, color=color, title=f"source (decimal): {name}(τ)\nreturn = {ret:g}")
+    fig.suptitle("Both decoders have zero dynamics-cycle loss; only preferences tell them apart", y=1.02)
+    return fig
+
+
+def plot_dcc_enumeration(losses: np.ndarray, n_zero: int, n_consistent: int, n_preference_consistent_all: int) -> plt.Figure:
+    """The DCC loss over all n! decoders, and what preferences keep of the zero-loss ones."""
+    counts = pd.Series(losses).value_counts().sort_index()
+    fig, (ax_hist, ax_bar) = plt.subplots(1, 2, figsize=(9.5, 3.4), gridspec_kw={"width_ratios": [2.2, 1]})
+    ax_hist.bar(counts.index, counts.values, width=0.8, color="#888888")
+    ax_hist.bar([0], [counts.get(0, 0)], width=0.8, color=PALETTE["DCC"])
+    ax_hist.set_yscale("log")
+    ax_hist.set_ylim(bottom=0.7)
+    ax_hist.annotate(f"{counts.get(0, 0)} decoders", xy=(0, counts.get(0, 0)), xytext=(6, 30), textcoords="offset points",
+                     color=PALETTE["DCC"], arrowprops={"arrowstyle": "->", "color": PALETTE["DCC"]})
+    ax_hist.set_xlabel("DCC loss of the decoder (best action bijection)")
+    ax_hist.set_ylabel("number of decoders")
+    ax_hist.set_title(f"all {len(losses):,} decoders: {n_zero} at zero loss")
+    bars = {
+        "zero DCC loss": n_zero,
+        "zero DCC loss and\npreference consistent": n_consistent,
+    }
+    ax_bar.bar(list(bars), list(bars.values()), color=[PALETTE["DCC"], PALETTE["CDPC"]])
+    for i, v in enumerate(bars.values()):
+        ax_bar.text(i, v + 0.05, str(v), ha="center", va="bottom")
+    ax_bar.set_ylim(0, max(bars.values()) + 0.8)
+    ax_bar.set_yticks(range(0, max(bars.values()) + 1))
+    ax_bar.set_ylabel("decoders")
+    ax_bar.set_title(f"preferences alone keep {n_preference_consistent_all:,}", fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def plot_recovery(runs: pd.DataFrame) -> plt.Figure:
+    """Share of learned decoders (argmax) by outcome, per objective. runs: method, outcome."""
+    share = pd.crosstab(runs["method"], runs["outcome"], normalize="index")
+    share = share.reindex(columns=[c for c in OUTCOME_COLORS if c in share.columns])
+    counts = runs.groupby("method").size()
+    fig, ax = plt.subplots(figsize=(5.6, 3.2))
+    left = np.zeros(len(share))
+    for outcome in share.columns:
+        ax.barh(share.index, share[outcome], left=left, color=OUTCOME_COLORS[outcome], label=outcome)
+        for y, (l, v) in enumerate(zip(left, share[outcome])):
+            if v >= 0.08:
+                ax.text(l + v / 2, y, f"{v:.0%}", ha="center", va="center", color="white", fontweight="bold")
+        left += share[outcome].to_numpy()
+    ax.set_yticks(range(len(share)), [f"{m}\n({counts[m]} runs)" for m in share.index])
+    ax.set_xlim(0, 1)
+    ax.set_xlabel("share of random initialisations")
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.25), ncol=3, fontsize=8)
+    ax.set_title("learned tabular decoders: which correspondence they find")
+    fig.tight_layout()
+    return fig

@@ -1,0 +1,40 @@
+"""Shared test helpers: the project root, and a copy of the project to run stages in."""
+
+from __future__ import annotations
+
+import os
+
+# Headless rendering, chosen before anything imports mujoco.
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+
+import shutil
+from pathlib import Path
+
+import pytest
+import yaml
+
+from cdpc import config
+
+ROOT = Path(__file__).resolve().parents[1]
+PROJECT_FILES = ["dvc.yaml", "profiles", "notebooks", "cdpc", ".dvc/config"]
+
+
+def make_project_copy(dest: Path, profile: str = "smoke", overrides: dict | None = None) -> Path:
+    """A runnable copy of the project in `dest`, its params.yaml = profile (+ overrides)."""
+    for name in PROJECT_FILES:
+        src = ROOT / name
+        if src.is_dir():
+            shutil.copytree(src, dest / name, ignore=shutil.ignore_patterns("__pycache__"))
+        else:
+            (dest / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy(src, dest / name)
+    raw = config.load_raw(ROOT / "params.yaml", profile=profile)
+    raw = config.merge(raw, overrides or {})
+    (dest / "params.yaml").write_text(yaml.safe_dump(raw, sort_keys=False))
+    return dest
+
+
+@pytest.fixture
+def project_copy(tmp_path: Path):
+    return lambda **kw: make_project_copy(tmp_path, **kw)

@@ -1,0 +1,129 @@
+"""Params validation: every bad input gives one clear line naming key, value and what is allowed."""
+
+from __future__ import annotations
+
+import pytest
+import yaml
+
+from cdpc import config, stage
+from cdpc.envs.pairs import PAIR_NAMES
+from conftest import ROOT
+
+
+@pytest.fixture
+def raw():
+    return config.read_yaml(ROOT / "params.yaml")
+
+
+def _error(raw: dict) -> str:
+    with pytest.raises(config.ParamsError) as info:
+        config.parse(raw)
+    message = str(info.value)
+    assert "\n" not in message  # one line
+    return message
+
+
+@pytest.mark.parametrize("profile", [None, "smoke", "paper"])
+def test_every_profile_is_valid(profile):
+    params = config.load(ROOT / "params.yaml", profile=profile)
+    assert params.gridworld.n_inits >= 20  # the study's claim needs at least 20 initialisations
+
+
+def test_paper_profile_is_the_papers_scale():
+    params = config.load(ROOT / "params.yaml", profile="paper")
+    assert params.study.seeds == 5
+    assert params.data.transitions == 500_000
+    assert set(params.study.tasks) == set(PAIR_NAMES)
+
+
+def test_unknown_task_name(raw):
+    raw["study"]["tasks"] = ["reacher-3joints", "reacher-7joints"]
+    message = _error(raw)
+    assert "study.tasks" in message and "reacher-7joints" in message and "reacher-6joints" in message
+
+
+def test_negative_size(raw):
+    raw["data"]["transitions"] = -5
+    message = _error(raw)
+    assert "data.transitions = -5" in message and "integer >= 1" in message
+
+
+def test_probability_out_of_range(raw):
+    raw["data"]["expert_ratio"] = 1.5
+    message = _error(raw)
+    assert "data.expert_ratio = 1.5" in message and "[0, 1]" in message
+
+
+def test_misspelled_key_suggests_the_right_one(raw):
+    raw["gridworld"]["n_init"] = raw["gridworld"].pop("n_inits")
+    message = _error(raw)
+    assert "gridworld.n_init" in message and "did you mean 'n_inits'" in message
+
+
+def test_misspelled_section(raw):
+    raw["gridwrld"] = raw.pop("gridworld")
+    assert "did you mean 'gridworld'" in _error(raw)
+
+
+@pytest.mark.parametrize(
+    "key, value, expected",
+    [
+        ("n_inits", "20", "integer"),
+        ("n_inits", 2.5, "integer"),
+        ("n_inits", True, "integer"),  # YAML's true is not a number
+        ("lr", "fast", "number"),
+        ("lr", 0, "> 0"),
+        ("trajectories", "spiral", "self_avoiding, random"),
+    ],
+)
+def test_wrong_type_or_choice(raw, key, value, expected):
+    raw["gridworld"][key] = value
+    message = _error(raw)
+    assert f"gridworld.{key}" in message and expected in message
+
+
+def test_missing_key(raw):
+    del raw["gridworld"]["seed"]
+    assert "missing key gridworld.seed" in _error(raw)
+
+
+def test_duplicate_tasks_rejected(raw):
+    raw["study"]["tasks"] = ["reacher-3joints", "reacher-3joints"]
+    assert "distinct" in _error(raw)
+
+
+def test_unknown_profile_lists_the_known_ones():
+    with pytest.raises(config.ParamsError, match="known profiles: default, paper, smoke"):
+        config.load(ROOT / "params.yaml", profile="huge")
+
+
+def test_corrupt_yaml_names_the_file(tmp_path):
+    bad = tmp_path / "params.yaml"
+    bad.write_text("gridworld: [unclosed\n")
+    with pytest.raises(config.ParamsError, match="params.yaml: not valid YAML"):
+        config.load(bad)
+
+
+def test_cli_check_exit_codes(tmp_path, capsys, raw):
+    assert config.main(["check", str(ROOT / "params.yaml")]) == 0
+    raw["data"]["expert_ratio"] = -0.1
+    bad = tmp_path / "params.yaml"
+    bad.write_text(yaml.safe_dump(raw))
+    assert config.main(["check", str(bad)]) == 2
+    assert "data.expert_ratio = -0.1" in capsys.readouterr().err
+
+
+def test_bad_params_fail_the_stage_before_anything_is_written(project_copy):
+    project = project_copy(overrides={"gridworld": {"steps": -1}})
+    metrics = project / "metrics" / "gridworld.json"
+    metrics.parent.mkdir()
+    metrics.write_text('{"old": true}')
+    with pytest.raises(config.ParamsError, match="gridworld.steps = -1"):
+        stage.run("gridworld", root=project)
+    assert metrics.read_text() == '{"old": true}'  # nothing overwritten
+    assert not (project / "data").exists()
+
+
+def test_unknown_stage():
+    with pytest.raises(stage.StageError, match="known stages: gridworld"):
+        stage.run("gridwold", root=ROOT)

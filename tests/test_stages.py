@@ -1,0 +1,85 @@
+"""The gridworld notebook as a pipeline stage: papermill on the smoke profile, and dvc repro."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import jupytext
+import pytest
+
+from cdpc import config, stage
+from conftest import ROOT
+
+METRIC_TYPES = {
+    "zero_dcc_loss_decoders": int,
+    "preference_consistent_among_zero_loss": int,
+    "recovery_rate_dcc": float,
+    "recovery_rate_cdpc": float,
+}
+
+
+def _parameters_cell(notebook: str) -> dict:
+    nb = jupytext.read(ROOT / notebook)
+    cells = [c for c in nb.cells if "parameters" in c.metadata.get("tags", [])]
+    assert len(cells) == 1, f"{notebook} needs exactly one cell tagged 'parameters'"
+    values: dict = {}
+    exec(cells[0].source, {}, values)
+    return values
+
+
+@pytest.mark.parametrize("name", list(stage.STAGES))
+def test_notebook_defaults_match_params_yaml(name):
+    """The parameters cell (what JupyterLab runs) holds the default profile's values."""
+    spec = stage.STAGES[name]
+    defaults = config.section_dict(config.load(ROOT / "params.yaml"), spec.section)
+    assert _parameters_cell(spec.notebook) == defaults
+
+
+def test_gridworld_notebook_runs_on_smoke_profile(project_copy):
+    project = project_copy(profile="smoke")
+    executed = stage.run("gridworld", root=project)
+    assert executed == project / "data" / "notebooks" / "gridworld.ipynb"
+    metrics = json.loads((project / "metrics" / "gridworld.json").read_text())
+    for key, kind in METRIC_TYPES.items():
+        assert isinstance(metrics[key], kind), key
+    assert metrics["zero_dcc_loss_decoders"] == 2
+    assert metrics["preference_consistent_among_zero_loss"] == 1
+    assert metrics["recovery_rate_cdpc"] > metrics["recovery_rate_dcc"]
+    for fig in ("fig1_cii_example", "dcc_enumeration", "learned_recovery"):
+        for suffix in (".png", ".pdf"):
+            assert (project / "figures" / "gridworld" / f"{fig}{suffix}").stat().st_size > 1000
+    assert not list((project / "data" / "notebooks").glob(".*partial*"))
+
+
+def _dvc(project, *args) -> str:
+    # The stage commands call `python`: the one of this environment, as in an activated venv.
+    path = f"{os.path.dirname(sys.executable)}{os.pathsep}{os.environ['PATH']}"
+    result = subprocess.run([sys.executable, "-m", "dvc", *args], cwd=project, capture_output=True, text=True,
+                            env={**os.environ, "PATH": path})
+    assert result.returncode == 0, result.stdout + result.stderr
+    return result.stdout
+
+
+def test_dvc_repro_is_incremental(project_copy):
+    """repro runs the stage; a second repro does nothing; a gridworld param reruns it."""
+    tiny = {"gridworld": {"n_inits": 2, "steps": 20}}
+    project = project_copy(profile="smoke", overrides=tiny)
+    env = {**os.environ, "GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@t", "GIT_COMMITTER_NAME": "t", "GIT_COMMITTER_EMAIL": "t@t"}
+    for cmd in (["git", "init", "-q"], ["git", "add", "-A"], ["git", "commit", "-qm", "init"]):
+        subprocess.run(cmd, cwd=project, check=True, env=env)
+    first = _dvc(project, "repro")
+    assert "Running stage 'gridworld'" in first
+    second = _dvc(project, "repro")
+    assert "Running stage" not in second and "up to date" in second
+    # A param no stage of the gridworld reads does not rerun it...
+    text = (project / "params.yaml").read_text()
+    (project / "params.yaml").write_text(text.replace("seeds: 1", "seeds: 2"))
+    assert "Running stage" not in _dvc(project, "repro")
+    # ...a gridworld param does.
+    (project / "params.yaml").write_text(text.replace("steps: 20", "steps: 21"))
+    assert "Running stage 'gridworld'" in _dvc(project, "repro")
+    assert "zero_dcc_loss_decoders" in _dvc(project, "metrics", "show")
+    assert "gridworld.steps" in _dvc(project, "params", "diff")
