@@ -13,13 +13,15 @@ export PYOPENGL_PLATFORM ?= egl
 
 .PHONY: setup repro test lab smoke paper clean-venv
 
-$(STAMP): pyproject.toml requirements.lock scripts/install_system_deps.sh
+$(STAMP): pyproject.toml requirements.lock scripts/install_system_deps.sh scripts/jupyterlab-overrides.json
 	bash scripts/install_system_deps.sh
 	@$(PYTHON) -c 'import sys; assert sys.version_info[:2] == (3, 11), "cdpc needs Python 3.11, found " + sys.version.split()[0]'
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade "pip==26.3"
 	$(BIN)/python -m pip install --quiet -c requirements.lock -e .
 	$(BIN)/python -m ipykernel install --sys-prefix --name cdpc --display-name "Python (cdpc)"
+	# JupyterLab opens notebooks/*.py (jupytext percent scripts) as notebooks on double-click.
+	install -D -m 644 scripts/jupyterlab-overrides.json $(VENV)/share/jupyter/lab/settings/overrides.json
 	touch $(STAMP)
 
 setup: $(STAMP)
