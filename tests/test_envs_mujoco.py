@@ -381,3 +381,21 @@ def test_simulate_clamps_out_of_range_actions_like_env_step():
         stepped.append(env.unwrapped.step(action)[0])
     np.testing.assert_allclose(simulate(env, states, actions), np.array(stepped), rtol=0, atol=1e-12)
     env.close()
+
+
+def test_pair_env_ids_table_matches_every_family():
+    from cdpc.envs import pairs as pairs_module
+
+    for name in pairs_module.PAIR_NAMES:
+        p = pairs_module.pair(name)
+        assert pairs_module.PAIR_ENV_IDS[name] == (p.source_id, p.target_id)
+
+
+def test_make_env_by_key_and_unknown_env():
+    from cdpc.envs import make_env
+
+    env = make_env("Reacher-3joints-v0")
+    assert env.observation_space.shape == (13,)
+    env.close()
+    with pytest.raises(KeyError, match="known envs"):
+        make_env("Reacher-9joints-v0")

@@ -9,6 +9,6 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 
-from cdpc.envs.pairs import DomainPair, pair, pair_names  # noqa: E402
+from cdpc.envs.pairs import ENV_IDS, DomainPair, env_key, make_env, pair, pair_names  # noqa: E402
 
-__all__ = ["DomainPair", "pair", "pair_names"]
+__all__ = ["ENV_IDS", "DomainPair", "env_key", "make_env", "pair", "pair_names"]

@@ -31,6 +31,41 @@ ROBOSUITE_PAIR_NAMES = (
 )
 PAIR_NAMES = MUJOCO_PAIR_NAMES + ROBOSUITE_PAIR_NAMES
 
+# pair -> (source env id, target env id); a test checks it against the families' pairs().
+PAIR_ENV_IDS: dict[str, tuple[str, str]] = {
+    **{f"reacher-{n}joints": ("cdpc/Reacher-obsreward-v0", f"cdpc/Reacher-{n}joints-v0") for n in (3, 4, 5, 6)},
+    "halfcheetah-3legs": ("cdpc/HalfCheetah-obsreward-v0", "cdpc/HalfCheetah-3legs-v0"),
+    "walker-head": ("cdpc/Walker2d-obsreward-v0", "cdpc/Walker2d-head-v0"),
+    "halfcheetah-stand": ("cdpc/HalfCheetah-obsreward-v0", "cdpc/HalfCheetah-stand-v0"),
+    "panda-iiwa-lift": ("cdpc/Panda-Lift-v0", "cdpc/IIWA-Lift-v0"),
+    "panda-iiwa-door": ("cdpc/Panda-Door-v0", "cdpc/IIWA-Door-v0"),
+    "panda-iiwa-nutassemblyround": ("cdpc/Panda-NutAssemblyRound-v0", "cdpc/IIWA-NutAssemblyRound-v0"),
+    "panda-stack-pickplace": ("cdpc/Panda-Stack-v0", "cdpc/Panda-PickPlaceCan-v0"),
+}
+
+
+def env_key(env_id: str) -> str:
+    """The short name of an env id, used in params and stage names: 'cdpc/X-v0' -> 'X-v0'."""
+    return env_id.split("/")[-1]
+
+
+# Every env of every pair by its key, e.g. {"Reacher-3joints-v0": "cdpc/Reacher-3joints-v0"}.
+ENV_IDS: dict[str, str] = {env_key(i): i for ids in PAIR_ENV_IDS.values() for i in ids}
+
+
+def make_env(env: str, **kwargs) -> gym.Env:
+    """gym.make an env of the study by id or key, registering its family first."""
+    env_id = ENV_IDS.get(env, env)
+    if env_id not in ENV_IDS.values():
+        raise KeyError(f"unknown env {env!r}; known envs: {', '.join(ENV_IDS)}")
+    robosuite_ids = {i for name in ROBOSUITE_PAIR_NAMES for i in PAIR_ENV_IDS[name]}
+    if env_id in robosuite_ids:
+        from cdpc.envs import robosuite_pairs as family
+    else:
+        from cdpc.envs import mujoco_pairs as family
+    family.register_envs()
+    return gym.make(env_id, **kwargs)
+
 
 @dataclass(frozen=True)
 class DomainPair:
