@@ -65,8 +65,9 @@ def save(fig: plt.Figure, stem: str | os.PathLike) -> list[Path]:
     for suffix in (".png", ".pdf"):
         path = Path(stem).with_suffix(suffix)
         with atomic_path(path) as tmp:
-            # The PDF backend picks its format from the file name, so name it explicitly.
-            fig.savefig(tmp, format=suffix[1:])
+            # No creation date in the PDF: the same figure gives the same bytes (and DVC hash).
+            metadata = {"CreationDate": None} if suffix == ".pdf" else None
+            fig.savefig(tmp, format=suffix[1:], metadata=metadata)
         written.append(path)
     return written
 
