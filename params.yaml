@@ -15,10 +15,43 @@ gridworld:            # the CII toy of Fig. 1 / App. A (stage: gridworld)
   entropy_start: 30.0
   anneal_fraction: 0.7
 
-study:                # the MuJoCo / robosuite stages (added by later stages)
+study:                # the MuJoCo / robosuite stages
   tasks: [reacher-3joints]
   seeds: 1
 
-data:                 # the target dataset D_tar
-  transitions: 50000
-  expert_ratio: 0.2
+experts:              # SAC experts: pi_src for sources, the D_tar expert for targets
+  seed: 0
+  eval_every: 5000
+  eval_episodes: 10
+  checkpoint_every: 5000
+  sac:                # App. C.2: batch 128, lr 3e-4 for Q, policy and alpha; 256x256 networks
+    batch_size: 128
+    learning_rate: 0.0003
+    net_arch: [256, 256]
+    buffer_size: 100000        # >= expert_steps here; the paper profile uses 1e6
+    learning_starts: 1000
+    gamma: 0.99
+    tau: 0.005
+    train_freq: 1
+    gradient_steps: 1
+  source_steps:       # SAC steps per source env (key: gym id without "cdpc/"); stage expert_source@ENV
+    Reacher-obsreward-v0: 30000
+  target_steps:       # per target env; stage expert_target@ENV
+    Reacher-3joints-v0: 40000
+
+data:                 # datasets (stages data_target@ENV, data_source@ENV)
+  seed: 0
+  transitions: 50000          # |D_tar| (paper: 5e5)
+  expert_ratio: 0.2           # alpha: share of target-expert trajectories (Fig. 9 varies it)
+  source_transitions: 20000   # source-domain rollouts, rewards kept (the source is fully accessible)
+  source_expert_ratio: 0.5
+
+preferences:          # the scripted teacher over pairs of D_tar trajectories
+  seed: 0
+  n_pairs: 2000
+  n_heldout_pairs: 500
+  heldout_fraction: 0.2
+  teacher: deterministic      # or bradley_terry
+  temperature: 1.0
+  flip_ratio: 0.0             # beta of Fig. 10
+  equal_threshold: 0.0

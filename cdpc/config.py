@@ -19,11 +19,12 @@ import difflib
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any, Callable
 
 import yaml
 
-from cdpc.envs.pairs import PAIR_NAMES
+from cdpc.envs.pairs import PAIR_ENV_IDS, PAIR_NAMES, env_key
 
 PROFILES_DIR = "profiles"
 
@@ -70,8 +71,23 @@ def names_from(choices: tuple[str, ...]) -> Rule:
     )
 
 
+def positive_ints() -> Rule:
+    return Rule((list,), "a non-empty list of integers >= 1",
+                lambda v: bool(v) and all(isinstance(x, int) and not isinstance(x, bool) and x >= 1 for x in v))
+
+
 def param(rule: Rule, doc: str) -> Any:
     return field(metadata={"rule": rule, "doc": doc})
+
+
+def subsection(cls: type, doc: str) -> Any:
+    """A nested mapping validated by its own dataclass."""
+    return field(metadata={"section": cls, "doc": doc})
+
+
+def mapping_of(keys: tuple[str, ...], value: type | Rule, doc: str) -> Any:
+    """A mapping from names in `keys` to values (a Rule) or entries (a section dataclass)."""
+    return field(metadata={"mapping": (keys, value), "doc": doc})
 
 
 # ------------------------------------------------------------------------ sections
@@ -106,22 +122,80 @@ class StudyParams:
     seeds: int = param(integer(1), "independent seeds of every learning stage")
 
 
+ROLES = ("source", "target")
+SOURCE_ENVS = tuple(dict.fromkeys(env_key(s) for s, _ in PAIR_ENV_IDS.values()))
+TARGET_ENVS = tuple(dict.fromkeys(env_key(t) for _, t in PAIR_ENV_IDS.values()))
+
+
+@dataclass(frozen=True)
+class SACParams:
+    """SAC for every expert (App. C.2: batch 128, lr 3e-4 for Q, policy and alpha)."""
+
+    batch_size: int = param(integer(1), "minibatch size")
+    learning_rate: float = param(real(0.0, strict=True), "Adam learning rate of Q, policy and alpha")
+    net_arch: list = param(positive_ints(), "hidden layer widths of actor and critics")
+    buffer_size: int = param(integer(1), "replay buffer capacity in transitions")
+    learning_starts: int = param(integer(0), "random steps before the first update")
+    gamma: float = param(probability(), "discount")
+    tau: float = param(probability(), "target network soft-update rate")
+    train_freq: int = param(integer(1), "env steps between updates")
+    gradient_steps: int = param(integer(1), "gradient steps per update")
+
+
+@dataclass(frozen=True)
+class ExpertParams:
+    """Training and evaluation of the SAC experts (stage expert@ENV)."""
+
+    seed: int = param(integer(0), "seed of SAC and of its evaluation episodes")
+    eval_every: int = param(integer(1), "env steps between evaluations (the learning curve)")
+    eval_episodes: int = param(integer(1), "episodes of each evaluation (deterministic actions)")
+    checkpoint_every: int = param(integer(1), "env steps between resumable checkpoints")
+    sac: SACParams = subsection(SACParams, "SAC hyperparameters")
+    source_steps: dict = mapping_of(SOURCE_ENVS, integer(1), "SAC steps of each source env's expert (pi_src)")
+    target_steps: dict = mapping_of(TARGET_ENVS, integer(1), "SAC steps of each target env's expert")
+
+
 @dataclass(frozen=True)
 class DataParams:
-    """The target dataset D_tar (read by the data stages)."""
+    """The datasets: D_tar in each target env, rollouts with rewards in each source env."""
 
+    seed: int = param(integer(0), "seed of the collection (episode i resets with seed + i)")
     transitions: int = param(integer(1), "size of D_tar in transitions (paper: 5e5)")
-    expert_ratio: float = param(probability(), "share of target-expert trajectories (alpha)")
+    expert_ratio: float = param(probability(), "share of target-expert trajectories in D_tar (alpha)")
+    source_transitions: int = param(integer(1), "transitions of source-domain data")
+    source_expert_ratio: float = param(probability(), "share of source-expert trajectories")
+
+
+@dataclass(frozen=True)
+class PreferenceParams:
+    """The scripted teacher's labels over pairs of D_tar trajectories."""
+
+    seed: int = param(integer(0), "seed of pair sampling, stochastic labels and flips")
+    n_pairs: int = param(integer(1), "labelled training pairs")
+    n_heldout_pairs: int = param(integer(1), "labelled held-out pairs (preference accuracy, App. C.3)")
+    heldout_fraction: float = param(probability(), "share of trajectories reserved for held-out pairs")
+    teacher: str = param(one_of("deterministic", "bradley_terry"), "how a pair is labelled from true returns")
+    temperature: float = param(real(0.0, strict=True), "Bradley-Terry temperature")
+    flip_ratio: float = param(probability(), "share of labels flipped (Fig. 10: beta)")
+    equal_threshold: float = param(real(0.0), "return gap at or below which a pair is labelled equal")
 
 
 @dataclass(frozen=True)
 class Params:
     gridworld: GridworldParams
     study: StudyParams
+    experts: ExpertParams
     data: DataParams
+    preferences: PreferenceParams
 
 
-SECTIONS: dict[str, type] = {"gridworld": GridworldParams, "study": StudyParams, "data": DataParams}
+SECTIONS: dict[str, Any] = {
+    "gridworld": GridworldParams,
+    "study": StudyParams,
+    "experts": ExpertParams,
+    "data": DataParams,
+    "preferences": PreferenceParams,
+}
 
 
 # ----------------------------------------------------------------------- parsing
@@ -139,7 +213,18 @@ def _type_ok(value: Any, types: tuple[type, ...]) -> bool:
     return isinstance(value, types)
 
 
-def _parse_section(cls: type, raw: Any, where: str, source: str) -> Any:
+def _parse_value(f: dataclasses.Field, value: Any, where: str, source: str) -> Any:
+    if "section" in f.metadata:
+        return _parse_section(f.metadata["section"], value, where, source)
+    if "mapping" in f.metadata:
+        return _parse_mapping(f.metadata["mapping"], value, where, source)
+    rule: Rule = f.metadata["rule"]
+    if not _type_ok(value, rule.types) or not rule.check(value):
+        raise ParamsError(f"{source}: {where} = {value!r} is not allowed: expected {rule.expected}")
+    return value
+
+
+def _parse_section(cls: type, raw: Any, where: str, source: str, partial: bool = False) -> Any:
     if not isinstance(raw, dict):
         raise ParamsError(f"{source}: {where} must be a mapping of keys, got {raw!r}")
     fields = {f.name: f for f in dataclasses.fields(cls)}
@@ -152,13 +237,39 @@ def _parse_section(cls: type, raw: Any, where: str, source: str) -> Any:
     values = {}
     for name, f in fields.items():
         if name not in raw:
+            if partial:
+                continue
             raise ParamsError(f"{source}: missing key {where}.{name} ({f.metadata['doc']})")
-        value = raw[name]
-        rule: Rule = f.metadata["rule"]
-        if not _type_ok(value, rule.types) or not rule.check(value):
-            raise ParamsError(f"{source}: {where}.{name} = {value!r} is not allowed: expected {rule.expected}")
-        values[name] = value
-    return cls(**values)
+        values[name] = _parse_value(f, raw[name], f"{where}.{name}", source)
+    return SimpleNamespace(**values) if partial else cls(**values)
+
+
+def _parse_mapping(spec: tuple[tuple[str, ...], type | Rule], raw: Any, where: str, source: str) -> dict:
+    keys, value_spec = spec
+    if not isinstance(raw, dict) or not raw:
+        raise ParamsError(f"{source}: {where} must be a non-empty mapping, got {raw!r}")
+    for key in raw:
+        if key not in keys:
+            raise ParamsError(
+                f"{source}: unknown name {where}.{key}{_suggest(str(key), list(keys))}; "
+                f"allowed names: {', '.join(keys)}"
+            )
+    if isinstance(value_spec, Rule):
+        fake = field(metadata={"rule": value_spec})
+        return {key: _parse_value(fake, value, f"{where}.{key}", source) for key, value in raw.items()}
+    return {key: _parse_section(value_spec, value, f"{where}.{key}", source) for key, value in raw.items()}
+
+
+def _check_consistency(params: Params, source: str) -> None:
+    """Across sections: every task's source and target env has an expert to train."""
+    for task in params.study.tasks:
+        for role, env_id in zip(ROLES, PAIR_ENV_IDS[task]):
+            key, listed = env_key(env_id), getattr(params.experts, f"{role}_steps")
+            if key not in listed:
+                raise ParamsError(
+                    f"{source}: study.tasks includes {task!r}, whose {role} env {key} has no entry in "
+                    f"experts.{role}_steps (add `{key}: <SAC steps>`)"
+                )
 
 
 def parse(raw: Any, source: str = "params.yaml") -> Params:
@@ -172,11 +283,16 @@ def parse(raw: Any, source: str = "params.yaml") -> Params:
                 f"allowed sections: {', '.join(SECTIONS)}"
             )
     parsed = {}
-    for name, cls in SECTIONS.items():
+    for name, spec in SECTIONS.items():
         if name not in raw:
             raise ParamsError(f"{source}: missing section {name!r}")
-        parsed[name] = _parse_section(cls, raw[name], name, source)
-    return Params(**parsed)
+        if isinstance(spec, dataclasses.Field):
+            parsed[name] = _parse_mapping(spec.metadata["mapping"], raw[name], name, source)
+        else:
+            parsed[name] = _parse_section(spec, raw[name], name, source)
+    params = Params(**parsed)
+    _check_consistency(params, source)
+    return params
 
 
 def merge(base: dict, override: dict) -> dict:
@@ -229,15 +345,38 @@ def load(path: str | Path = "params.yaml", profile: str | None = None) -> Params
 
 
 def section_dict(params: Params, section: str) -> dict:
-    return dataclasses.asdict(getattr(params, section))
+    value = getattr(params, section)
+    if isinstance(value, dict):
+        return {key: dataclasses.asdict(entry) for key, entry in value.items()}
+    return dataclasses.asdict(value)
 
 
-def validate_section(section: str, values: dict) -> Any:
-    """Validate one section given as keyword values (the notebooks' parameters cell)."""
+def validate_section(section: str, values: dict, partial: bool = False) -> Any:
+    """Validate one section given as keyword values (the notebooks' parameters cell).
+
+    partial=True checks only the keys given and returns them as a namespace: for a
+    notebook that receives part of a section.
+    """
     cls = SECTIONS.get(section)
-    if cls is None:
+    if not isinstance(cls, type):
         raise ParamsError(f"unknown section {section!r}; allowed sections: {', '.join(SECTIONS)}")
-    return _parse_section(cls, values, section, "notebook parameters")
+    return _parse_section(cls, values, section, "notebook parameters", partial=partial)
+
+
+def _env_id(key: str, role: str, known: tuple[str, ...]) -> str:
+    if key not in known:
+        raise ParamsError(f"env = {key!r} is not a {role} env; {role} envs: {', '.join(known)}")
+    return next(i for pair in PAIR_ENV_IDS.values() for i in pair if env_key(i) == key)
+
+
+def source_env_id(key: str) -> str:
+    """The gym id of a source env key (for the notebooks' env parameter), checked."""
+    return _env_id(key, "source", SOURCE_ENVS)
+
+
+def target_env_id(key: str) -> str:
+    """The gym id of a target env key, checked."""
+    return _env_id(key, "target", TARGET_ENVS)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -162,3 +162,37 @@ def plot_recovery(runs: pd.DataFrame) -> plt.Figure:
     ax.set_title("learned tabular decoders: which correspondence they find")
     fig.tight_layout()
     return fig
+
+
+# ------------------------------------------------------------------ experts
+
+
+def plot_learning_curve(curve: pd.DataFrame, title: str, reference: float | None = None) -> plt.Figure:
+    """Evaluation return vs environment steps. curve: step, return_mean, return_std."""
+    fig, ax = plt.subplots(figsize=(5.2, 3.2))
+    ax.plot(curve["step"], curve["return_mean"], color=PALETTE["expert"], marker="o", ms=3)
+    ax.fill_between(curve["step"], curve["return_mean"] - curve["return_std"],
+                    curve["return_mean"] + curve["return_std"], color=PALETTE["expert"], alpha=0.15, lw=0)
+    if reference is not None:
+        ax.axhline(reference, color="#888888", ls="--", lw=1, label="reference")
+        ax.legend()
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("evaluation return (mean ± std)")
+    ax.set_title(title)
+    fig.tight_layout()
+    return fig
+
+
+def plot_return_histogram(episodes: pd.DataFrame, title: str) -> plt.Figure:
+    """Episode returns by behaviour. episodes: return, behaviour ('expert' | 'random')."""
+    fig, ax = plt.subplots(figsize=(5.2, 3.2))
+    colors = {"expert": PALETTE["expert"], "random": PALETTE["BC"]}
+    bins = np.histogram_bin_edges(episodes["return"], bins=40)
+    for behaviour, group in episodes.groupby("behaviour"):
+        ax.hist(group["return"], bins=bins, alpha=0.6, color=colors.get(behaviour), label=f"{behaviour} ({len(group)})")
+    ax.set_xlabel("episode return (true reward)")
+    ax.set_ylabel("episodes")
+    ax.set_title(title)
+    ax.legend()
+    fig.tight_layout()
+    return fig

@@ -1,12 +1,14 @@
 """Run one pipeline stage: validate params, then execute its notebook with papermill.
 
     python -m cdpc.stage gridworld
+    python -m cdpc.stage expert_target Reacher-3joints-v0     # a foreach stage: one item
 
 This is the `cmd` of every notebook stage in dvc.yaml. It validates the whole of
 params.yaml before anything runs (a typo fails in a second, nothing is overwritten),
 converts the jupytext source (notebooks/<stage>.py) to a notebook, injects the stage's
-params section into its `parameters` cell, and runs it with `papermill -k cdpc`. The
-executed notebook lands in data/notebooks/<stage>.ipynb only if every cell ran.
+parameters into its `parameters` cell, and runs it with `papermill -k cdpc`. The executed
+notebook lands in data/notebooks/<stage>.ipynb (<stage>/<item>.ipynb for a foreach
+stage) only if every cell ran.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import sys
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import yaml
 
@@ -30,12 +33,53 @@ EXECUTED_DIR = Path("data") / "notebooks"
 
 @dataclass(frozen=True)
 class Stage:
+    """A notebook and the parameters its `parameters` cell receives.
+
+    parameters(params, item) -> the notebook's parameters. A foreach stage (one run per
+    env, say) also names its items: items(params) -> the allowed item names.
+    """
+
     notebook: str  # jupytext percent script, relative to the root
-    section: str  # the params.yaml section injected into its parameters cell
+    parameters: Callable[[config.Params, str | None], dict]
+    items: Callable[[config.Params], list[str]] | None = None
+
+
+def _expert_parameters(role: str) -> Callable[[config.Params, str | None], dict]:
+    def parameters(params: config.Params, env: str | None) -> dict:
+        experts = config.section_dict(params, "experts")
+        steps = experts.pop(f"{role}_steps")[env]
+        experts.pop("source_steps" if role == "target" else "target_steps")
+        return {"env": env, "role": role, "expert_steps": steps, **experts}
+
+    return parameters
+
+
+def _target_data_parameters(params: config.Params, env: str | None) -> dict:
+    data = config.section_dict(params, "data")
+    return {"env": env, "seed": data["seed"], "transitions": data["transitions"], "expert_ratio": data["expert_ratio"],
+            "preferences": config.section_dict(params, "preferences")}
+
+
+def _source_data_parameters(params: config.Params, env: str | None) -> dict:
+    data = config.section_dict(params, "data")
+    return {"env": env, "seed": data["seed"], "transitions": data["source_transitions"],
+            "expert_ratio": data["source_expert_ratio"]}
+
+
+def _sources(params: config.Params) -> list[str]:
+    return list(params.experts.source_steps)
+
+
+def _targets(params: config.Params) -> list[str]:
+    return list(params.experts.target_steps)
 
 
 STAGES: dict[str, Stage] = {
-    "gridworld": Stage(notebook="notebooks/gridworld.py", section="gridworld"),
+    "gridworld": Stage("notebooks/gridworld.py", lambda params, _: config.section_dict(params, "gridworld")),
+    "expert_source": Stage("notebooks/expert.py", _expert_parameters("source"), items=_sources),
+    "expert_target": Stage("notebooks/expert.py", _expert_parameters("target"), items=_targets),
+    "data_target": Stage("notebooks/target_data.py", _target_data_parameters, items=_targets),
+    "data_source": Stage("notebooks/source_data.py", _source_data_parameters, items=_sources),
 }
 
 
@@ -53,32 +97,41 @@ def _check_kernel() -> None:
         )
 
 
-def run(name: str, root: Path | None = None, profile: str | None = None) -> Path:
-    """Execute stage `name` in project `root`; return the executed notebook's path."""
+def run(name: str, item: str | None = None, root: Path | None = None, profile: str | None = None) -> Path:
+    """Execute stage `name` (for `item`, if a foreach stage) in project `root`.
+
+    Returns the executed notebook's path.
+    """
     if name not in STAGES:
         raise StageError(f"unknown stage {name!r}; known stages: {', '.join(STAGES)}")
     stage = STAGES[name]
     root = Path(root) if root is not None else project_root()
     params = config.load(root / "params.yaml", profile=profile)  # raises before any compute
+    if stage.items is None and item is not None:
+        raise StageError(f"stage {name!r} runs once; it takes no item (got {item!r})")
+    if stage.items is not None:
+        allowed = stage.items(params)
+        if item not in allowed:
+            raise StageError(f"stage {name!r} needs an item, one of: {', '.join(allowed)} (got {item!r})")
     _check_kernel()
 
     import jupytext
 
-    executed = root / EXECUTED_DIR / f"{name}.ipynb"
+    executed = root / EXECUTED_DIR / (f"{name}.ipynb" if item is None else f"{name}/{item}.ipynb")
     executed.parent.mkdir(parents=True, exist_ok=True)  # papermill does not create folders
     with tempfile.TemporaryDirectory(prefix=f"cdpc-{name}-") as tmp:
         source = Path(tmp) / f"{name}.input.ipynb"
         jupytext.write(jupytext.read(root / stage.notebook), source, fmt="ipynb")
         parameters = Path(tmp) / "parameters.yaml"
-        parameters.write_text(yaml.safe_dump(config.section_dict(params, stage.section)))
-        partial = executed.with_name(f".{name}.partial.ipynb")
+        parameters.write_text(yaml.safe_dump(stage.parameters(params, item)))
+        partial = executed.with_name(f".{executed.stem}.partial.ipynb")
         papermill = [sys.executable, "-m", "papermill"]  # the one in this environment
         command = [*papermill, "-k", KERNEL, "--cwd", str(root), "-f", str(parameters), str(source), str(partial)]
         print("$ papermill", " ".join(command[3:]), flush=True)
         result = subprocess.run(command, cwd=root)
         if result.returncode != 0:
             raise StageError(
-                f"stage {name!r} failed in notebook {stage.notebook}; the partly executed "
+                f"stage {name!r} {item or ''} failed in notebook {stage.notebook}; the partly executed "
                 f"notebook is {partial.relative_to(root)} (the error is in its last cell)"
             )
         os.replace(partial, executed)
@@ -88,10 +141,11 @@ def run(name: str, root: Path | None = None, profile: str | None = None) -> Path
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m cdpc.stage", description="Run one notebook stage.")
     parser.add_argument("stage", help=f"one of: {', '.join(STAGES)}")
+    parser.add_argument("item", nargs="?", default=None, help="the item of a foreach stage (an env key)")
     parser.add_argument("--profile", default=None, help="apply profiles/<name>.yaml on top of params.yaml")
     args = parser.parse_args(argv)
     try:
-        run(args.stage, profile=args.profile)
+        run(args.stage, args.item, profile=args.profile)
     except (config.ParamsError, StageError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -7,5 +7,32 @@ study:
           halfcheetah-3legs, walker-head, halfcheetah-stand,
           panda-iiwa-lift, panda-iiwa-door, panda-iiwa-nutassemblyround, panda-stack-pickplace]
   seeds: 5
+experts:
+  sac:
+    buffer_size: 1000000
+  source_steps:
+    Reacher-obsreward-v0: 200000
+    HalfCheetah-obsreward-v0: 1000000
+    Walker2d-obsreward-v0: 1000000
+    Panda-Lift-v0: 1000000
+    Panda-Door-v0: 1000000
+    Panda-NutAssemblyRound-v0: 2000000
+    Panda-Stack-v0: 2000000
+  target_steps:
+    Reacher-3joints-v0: 200000
+    Reacher-4joints-v0: 200000
+    Reacher-5joints-v0: 200000
+    Reacher-6joints-v0: 200000
+    HalfCheetah-3legs-v0: 1000000
+    HalfCheetah-stand-v0: 1000000
+    Walker2d-head-v0: 1000000
+    IIWA-Lift-v0: 1000000
+    IIWA-Door-v0: 1000000
+    IIWA-NutAssemblyRound-v0: 2000000
+    Panda-PickPlaceCan-v0: 2000000
 data:
   transitions: 500000
+  source_transitions: 200000
+preferences:
+  n_pairs: 10000
+  n_heldout_pairs: 1000

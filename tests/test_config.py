@@ -127,3 +127,51 @@ def test_bad_params_fail_the_stage_before_anything_is_written(project_copy):
 def test_unknown_stage():
     with pytest.raises(stage.StageError, match="known stages: gridworld"):
         stage.run("gridwold", root=ROOT)
+
+
+def test_a_task_needs_its_experts_listed(raw):
+    raw["study"]["tasks"] = ["reacher-3joints", "reacher-4joints"]
+    message = _error(raw)
+    assert "reacher-4joints" in message and "Reacher-4joints-v0" in message and "experts.target_steps" in message
+
+
+def test_a_source_env_is_not_a_target(raw):
+    raw["experts"]["target_steps"]["Reacher-obsreward-v0"] = 100
+    message = _error(raw)
+    assert "experts.target_steps.Reacher-obsreward-v0" in message and "Reacher-6joints-v0" in message
+
+
+def test_unknown_env_name_lists_the_known_ones(raw):
+    raw["experts"]["target_steps"]["Reacher-9joints-v0"] = 10
+    message = _error(raw)
+    assert "experts.target_steps.Reacher-9joints-v0" in message and "Reacher-6joints-v0" in message
+
+
+def test_expert_steps_must_be_positive(raw):
+    raw["experts"]["source_steps"]["Reacher-obsreward-v0"] = 0
+    assert "experts.source_steps.Reacher-obsreward-v0 = 0" in _error(raw)
+
+
+def test_nested_sac_settings_are_validated(raw):
+    raw["experts"]["sac"]["net_arch"] = [256, 0]
+    assert "experts.sac.net_arch" in _error(raw)
+    raw["experts"]["sac"]["net_arch"] = [256, 256]
+    raw["experts"]["sac"]["batchsize"] = 64
+    assert "did you mean 'batch_size'" in _error(raw)
+
+
+@pytest.mark.parametrize("key, value", [("flip_ratio", 1.5), ("teacher", "oracle"), ("temperature", 0)])
+def test_preference_params(raw, key, value):
+    raw["preferences"][key] = value
+    assert f"preferences.{key}" in _error(raw)
+
+
+def test_profile_command_passes_every_override_to_dvc():
+    from cdpc import profiles
+
+    command = profiles.dvc_command(ROOT, "smoke")
+    assert command[1:4] == ["-m", "dvc", "exp"] and "run" in command
+    overrides = [command[i + 1] for i, arg in enumerate(command) if arg == "-S"]
+    assert "gridworld.n_inits=20" in overrides
+    assert "study.tasks=[reacher-3joints]" in overrides
+    assert "experts.target_steps.Reacher-3joints-v0=300" in overrides

@@ -30,12 +30,19 @@ def _parameters_cell(notebook: str) -> dict:
     return values
 
 
-@pytest.mark.parametrize("name", list(stage.STAGES))
-def test_notebook_defaults_match_params_yaml(name):
+@pytest.mark.parametrize("notebook", sorted({spec.notebook for spec in stage.STAGES.values()}))
+def test_notebook_defaults_match_params_yaml(notebook):
     """The parameters cell (what JupyterLab runs) holds the default profile's values."""
-    spec = stage.STAGES[name]
-    defaults = config.section_dict(config.load(ROOT / "params.yaml"), spec.section)
-    assert _parameters_cell(spec.notebook) == defaults
+    cell = _parameters_cell(notebook)
+    params = config.load(ROOT / "params.yaml")
+    # A notebook shared by foreach stages defaults to one item of one of them.
+    candidates = [
+        spec for spec in stage.STAGES.values()
+        if spec.notebook == notebook and (spec.items is None or cell.get("env") in spec.items(params))
+    ]
+    assert candidates, f"{notebook}: its default env {cell.get('env')!r} is no item of its stages"
+    spec = candidates[0]
+    assert cell == spec.parameters(params, cell.get("env") if spec.items else None)
 
 
 def test_gridworld_notebook_runs_on_smoke_profile(project_copy):
@@ -64,22 +71,30 @@ def _dvc(project, *args) -> str:
 
 
 def test_dvc_repro_is_incremental(project_copy):
-    """repro runs the stage; a second repro does nothing; a gridworld param reruns it."""
+    """repro runs every stage; a second repro does nothing; a param reruns only its readers."""
     tiny = {"gridworld": {"n_inits": 2, "steps": 20}}
     project = project_copy(profile="smoke", overrides=tiny)
     env = {**os.environ, "GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@t", "GIT_COMMITTER_NAME": "t", "GIT_COMMITTER_EMAIL": "t@t"}
     for cmd in (["git", "init", "-q"], ["git", "add", "-A"], ["git", "commit", "-qm", "init"]):
         subprocess.run(cmd, cwd=project, check=True, env=env)
     first = _dvc(project, "repro")
-    assert "Running stage 'gridworld'" in first
+    for name in ("gridworld", "expert_source@Reacher-obsreward-v0", "expert_target@Reacher-3joints-v0",
+                 "data_target@Reacher-3joints-v0", "data_source@Reacher-obsreward-v0"):
+        assert f"Running stage '{name}'" in first, name
     second = _dvc(project, "repro")
     assert "Running stage" not in second and "up to date" in second
-    # A param no stage of the gridworld reads does not rerun it...
     text = (project / "params.yaml").read_text()
+    # A param no stage reads reruns nothing...
     (project / "params.yaml").write_text(text.replace("seeds: 1", "seeds: 2"))
     assert "Running stage" not in _dvc(project, "repro")
-    # ...a gridworld param does.
-    (project / "params.yaml").write_text(text.replace("steps: 20", "steps: 21"))
-    assert "Running stage 'gridworld'" in _dvc(project, "repro")
+    # ...a gridworld param reruns the gridworld only...
+    text = text.replace("steps: 20", "steps: 21")
+    (project / "params.yaml").write_text(text)
+    rerun = _dvc(project, "repro")
+    assert "Running stage 'gridworld'" in rerun and rerun.count("Running stage") == 1
+    # ...and a teacher param reruns the target data only.
+    (project / "params.yaml").write_text(text.replace("flip_ratio: 0.0", "flip_ratio: 0.1"))
+    rerun = _dvc(project, "repro")
+    assert "Running stage 'data_target@Reacher-3joints-v0'" in rerun and rerun.count("Running stage") == 1
     assert "zero_dcc_loss_decoders" in _dvc(project, "metrics", "show")
-    assert "gridworld.steps" in _dvc(project, "params", "diff")
+    assert "preferences.flip_ratio" in _dvc(project, "params", "diff")

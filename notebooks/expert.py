@@ -1,0 +1,84 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#   kernelspec:
+#     display_name: Python (cdpc)
+#     language: python
+#     name: cdpc
+# ---
+
+# %% [markdown]
+# # Expert policies (SAC)
+#
+# Every env of the study gets a SAC expert (App. C.2: batch 128, learning rate 3e-4 for Q,
+# policy and α, 256×256 networks):
+#
+# * in a **source** env it is π_src, the pre-trained source policy CDPC transfers: the
+#   dynamics-cycle loss (Eq. 3) asks it for actions at decoded states;
+# * in a **target** env it produces the expert share α of the dataset D_tar and is the
+#   performance reference of the normalised score. No learner ever sees it.
+#
+# Training checkpoints every `checkpoint_every` steps: a killed stage, rerun, resumes from
+# its last checkpoint. The learning curve is a DVC plot (`dvc plots show`).
+
+# %% tags=["parameters"]
+env = "Reacher-3joints-v0"
+role = "target"
+expert_steps = 40000
+seed = 0
+eval_every = 5000
+eval_episodes = 10
+checkpoint_every = 5000
+sac = {"batch_size": 128, "learning_rate": 0.0003, "net_arch": [256, 256], "buffer_size": 100000,
+       "learning_starts": 1000, "gamma": 0.99, "tau": 0.005, "train_freq": 1, "gradient_steps": 1}
+
+# %%
+import pandas as pd
+from IPython.display import display
+
+from cdpc import config, experts, plots
+from cdpc.io import write_json, write_text
+from cdpc.paths import project_root
+
+params = config.validate_section("experts", dict(seed=seed, eval_every=eval_every, eval_episodes=eval_episodes,
+                                                  checkpoint_every=checkpoint_every, sac=sac), partial=True)
+env_id = config.source_env_id(env) if role == "source" else config.target_env_id(env)
+if not isinstance(expert_steps, int) or expert_steps < 1:
+    raise config.ParamsError(f"expert_steps = {expert_steps!r} is not allowed: expected an integer >= 1")
+root = project_root()
+out = root / "data" / "experts" / env
+plots.apply_style()
+
+# %% [markdown]
+# ## Train (or resume)
+
+# %%
+report = experts.train_expert(
+    env_id, expert_steps, out,
+    sac=experts.SACSettings.from_dict(sac), seed=params.seed, eval_every=params.eval_every,
+    eval_episodes=params.eval_episodes, checkpoint_every=params.checkpoint_every, progress=True,
+)
+report
+
+# %% [markdown]
+# ## Learning curve
+#
+# Evaluation return (deterministic actions, `eval_episodes` episodes with fresh initial
+# states) against environment steps. SB3's published Reacher-v5 SAC expert scores
+# −5.13 ± 2.24 for reference.
+
+# %%
+curve = pd.read_csv(out / "learning_curve.csv")
+display(curve.tail())
+fig = plots.plot_learning_curve(curve, title=f"{env}: SAC expert")
+
+# %%
+(root / "metrics" / "experts").mkdir(parents=True, exist_ok=True)
+write_text(root / "metrics" / "experts" / f"{env}_curve.csv", curve.to_csv(index=False))
+metrics = {**report.to_dict(), "env": env, "role": role, "seed": params.seed}
+write_json(root / "metrics" / "experts" / f"{env}.json", metrics)
+metrics

@@ -1,0 +1,442 @@
+"""Tests of cdpc.data: collection, Minari storage, the reward firewall, preferences, ranking.
+
+Datasets are small (a few hundred transitions of Reacher-3joints, 50-step episodes) with a
+fixed deterministic "expert" function, so the whole file runs in seconds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import json
+import pickle
+import shutil
+
+import h5py
+import numpy as np
+import pytest
+
+from cdpc.data import (
+    DatasetCorruptError,
+    DatasetMismatchError,
+    PreferenceLabels,
+    PreferenceSettings,
+    check_metadata,
+    collect_episodes,
+    fit_bradley_terry,
+    load_learner_dataset,
+    load_source_dataset,
+    make_preferences,
+    read_behaviour,
+    read_true_rewards,
+    top_fraction,
+    true_returns,
+    win_rate_scores,
+    write_dataset,
+)
+from cdpc.data import ranking, store
+
+ENV = "cdpc/Reacher-3joints-v0"
+METADATA = {"domain": "target", "params": {"transitions": 520, "expert_ratio": 0.4}, "seed": 3}
+
+
+def expert(obs: np.ndarray) -> np.ndarray:
+    """A fixed deterministic stand-in for the SAC expert."""
+    return np.tanh(obs[:3] - obs[3:6]).astype(np.float32)
+
+
+def collect(seed=3, transitions=520, ratio=0.4, policy=expert):
+    return collect_episodes(ENV, policy, transitions=transitions, expert_ratio=ratio, seed=seed, progress=False)
+
+
+@pytest.fixture(scope="module")
+def episodes():
+    return collect()
+
+
+@pytest.fixture(scope="module")
+def dataset_path(episodes, tmp_path_factory):
+    return write_dataset(tmp_path_factory.mktemp("data") / "target", episodes, env_id=ENV, metadata=METADATA)
+
+
+def spearman(a, b):
+    rank = lambda x: np.argsort(np.argsort(x))  # noqa: E731 (no ties in these tests)
+    return np.corrcoef(rank(a), rank(b))[0, 1]
+
+
+# ------------------------------------------------------------------ collection
+
+
+def test_collection_is_deterministic_exact_and_truncates_the_last_episode(episodes):
+    again = collect()
+    assert len(again) == len(episodes)
+    for a, b in zip(episodes, again):
+        for name in ("observations", "actions", "rewards", "terminations", "truncations"):
+            assert np.array_equal(getattr(a, name), getattr(b, name))
+        assert (a.behaviour, a.seed) == (b.behaviour, b.seed)
+    assert sum(e.length for e in episodes) == 520
+    assert [e.length for e in episodes] == [50] * 10 + [20]
+    assert episodes[-1].truncations[-1] and episodes[-1].truncations.sum() == 1
+    other = collect(seed=4)
+    assert not np.array_equal(other[0].observations, episodes[0].observations)
+
+
+def test_every_episode_has_its_own_initial_state(episodes):
+    starts = np.stack([e.observations[0] for e in episodes])
+    assert len(np.unique(starts, axis=0)) == len(episodes)
+    seeds = [e.seed for e in episodes]
+    assert seeds == list(range(seeds[0], seeds[0] + len(seeds)))
+
+
+def test_expert_ratio_zero_and_one():
+    random_only = collect(transitions=150, ratio=0.0, policy=None)
+    assert {e.behaviour for e in random_only} == {"random"}
+    expert_only = collect(transitions=150, ratio=1.0)
+    assert {e.behaviour for e in expert_only} == {"expert"}
+    ep = expert_only[0]
+    assert np.allclose(ep.actions, np.stack([expert(o) for o in ep.observations[:-1]]))
+    with pytest.raises(ValueError, match="needs an expert policy"):
+        collect(ratio=0.5, policy=None)
+    with pytest.raises(ValueError, match="expert_ratio must be in"):
+        collect(ratio=1.5)
+
+
+# ------------------------------------------------------------------ storage
+
+
+def test_minari_round_trip_with_minaris_own_loaders(episodes, dataset_path, monkeypatch):
+    import minari
+
+    direct = minari.MinariDataset(dataset_path / "data")
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(dataset_path.parent))
+    by_id = minari.load_dataset(dataset_path.name)
+    for loaded in (direct, by_id):
+        assert loaded.total_episodes == len(episodes) and loaded.total_steps == 520
+        for ep, stored in zip(episodes, loaded.iterate_episodes()):
+            assert np.array_equal(stored.observations, ep.observations)
+            assert np.array_equal(stored.actions, ep.actions)
+            assert np.array_equal(stored.rewards, ep.rewards)
+            assert np.array_equal(stored.terminations, ep.terminations)
+            assert np.array_equal(stored.truncations, ep.truncations)
+    assert direct.storage.metadata["cdpc"]["seed"] == 3
+    assert list(read_behaviour(dataset_path)) == [e.behaviour for e in episodes]
+    assert not (dataset_path.parent / ".minari").exists()
+
+
+def test_learner_view_matches_the_episodes(episodes, dataset_path):
+    view = load_learner_dataset(dataset_path, expected_metadata=METADATA)
+    assert view.n_episodes == len(episodes) and view.n_transitions == 520
+    for ep, steps in zip(episodes, view.episodes()):
+        assert np.array_equal(steps.observations, ep.observations)
+        assert np.array_equal(steps.actions, ep.actions)
+        assert np.array_equal(steps.truncations, ep.truncations)
+    t = view.transitions
+    k = 60  # step 10 of episode 1
+    assert np.array_equal(t.states[k], episodes[1].observations[10])
+    assert np.array_equal(t.next_states[k], episodes[1].observations[11])
+    assert np.array_equal(t.actions[k], episodes[1].actions[10])
+    assert view.metadata["versions"]["minari"] and view.metadata["env_id"] == ENV
+    with pytest.raises(ValueError):
+        view.actions[0, 0] = 1.0  # read-only
+
+
+def test_metadata_mismatch_names_the_file_and_keys(dataset_path):
+    check_metadata(dataset_path, {"seed": 3, "params": {"expert_ratio": 0.4}})
+    with pytest.raises(DatasetMismatchError) as error:
+        check_metadata(dataset_path, {"seed": 4, "params": {"expert_ratio": 0.2}, "env_id": ENV})
+    message = str(error.value)
+    assert "cdpc.json" in message and "seed" in message and "params.expert_ratio" in message
+    assert "env_id" not in message
+    with pytest.raises(DatasetMismatchError):
+        load_learner_dataset(dataset_path, expected_metadata={"seed": 4})
+
+
+def test_truncated_or_incomplete_dataset_gives_a_clear_error(dataset_path, tmp_path):
+    broken = tmp_path / "broken"
+    shutil.copytree(dataset_path, broken)
+    data_file = broken / "data" / "main_data.hdf5"
+    with open(data_file, "r+b") as handle:
+        handle.truncate(data_file.stat().st_size // 2)
+    for reader in (load_learner_dataset, read_true_rewards):
+        with pytest.raises(DatasetCorruptError, match="main_data.hdf5"):
+            reader(broken)
+    (broken / "cdpc.json").unlink()
+    with pytest.raises(DatasetCorruptError, match="cdpc.json"):
+        load_learner_dataset(broken)
+
+
+def test_a_killed_write_leaves_the_previous_dataset(episodes, dataset_path, tmp_path, monkeypatch):
+    target = tmp_path / "target"
+    shutil.copytree(dataset_path, target)
+
+    def killed(*args, **kwargs):
+        raise KeyboardInterrupt("killed while writing")
+
+    monkeypatch.setattr(store, "_replace_folder", killed)
+    with pytest.raises(KeyboardInterrupt):
+        write_dataset(target, episodes[:2], env_id=ENV, metadata={**METADATA, "seed": 99})
+    assert load_learner_dataset(target, expected_metadata=METADATA).n_episodes == len(episodes)
+    assert [p.name for p in tmp_path.iterdir()] == ["target"]  # staging folder removed
+    with pytest.raises(KeyboardInterrupt):
+        write_dataset(tmp_path / "fresh", episodes[:2], env_id=ENV, metadata=METADATA)
+    with pytest.raises(DatasetCorruptError, match="no dataset"):
+        load_learner_dataset(tmp_path / "fresh")
+
+
+def test_write_refuses_reserved_keys_and_foreign_folders(episodes, tmp_path):
+    with pytest.raises(ValueError, match="n_episodes"):
+        write_dataset(tmp_path / "d", episodes[:1], env_id=ENV, metadata={"n_episodes": 1})
+    (tmp_path / "foreign").mkdir()
+    (tmp_path / "foreign" / "notes.txt").write_text("mine")
+    with pytest.raises(FileExistsError):
+        write_dataset(tmp_path / "foreign", episodes[:1], env_id=ENV, metadata={})
+
+
+def test_source_dataset_keeps_rewards_and_refuses_target_data(episodes, dataset_path, tmp_path):
+    source_path = write_dataset(tmp_path / "source", episodes, env_id=ENV, metadata={"domain": "source"})
+    source = load_source_dataset(source_path)
+    assert np.array_equal(source.rewards, np.concatenate([e.rewards for e in episodes]))
+    assert np.allclose(source.returns, [e.total_reward for e in episodes])
+    assert list(source.behaviour) == [e.behaviour for e in episodes]
+    with pytest.raises(DatasetMismatchError, match="load_learner_dataset"):
+        load_source_dataset(dataset_path)
+
+
+# ------------------------------------------------------------------ the reward firewall
+
+
+def _arrays_in(obj, seen=None):
+    """Every numpy array reachable from obj's attributes, containers and cached properties."""
+    seen = set() if seen is None else seen
+    if id(obj) in seen:
+        return
+    seen.add(id(obj))
+    if isinstance(obj, np.ndarray):
+        yield obj
+    elif isinstance(obj, dict):
+        for value in obj.values():
+            yield from _arrays_in(value, seen)
+    elif isinstance(obj, (list, tuple)):
+        for value in obj:
+            yield from _arrays_in(value, seen)
+    elif hasattr(obj, "__dict__"):
+        yield from _arrays_in(vars(obj), seen)
+
+
+def test_the_learner_view_exposes_no_reward(episodes, tmp_path):
+    rng = np.random.default_rng(0)
+    marked = [dataclasses.replace(e, rewards=rng.uniform(1000.0, 2000.0, e.length)) for e in episodes]
+    path = write_dataset(tmp_path / "marked", marked, env_id=ENV, metadata=METADATA)
+    rewards = np.concatenate([e.rewards for e in marked])
+    returns = np.array([e.rewards.sum() for e in marked])
+    assert np.array_equal(true_returns(path), returns)  # the privileged accessor sees them
+
+    view = load_learner_dataset(path)
+    _ = view.transitions, view.episode_starts  # fill the cached views too
+    names = set(dir(view)) | set(vars(view)) | set(view.metadata)
+    assert not [n for n in names if any(w in n.lower() for w in ("reward", "return", "behaviour", "expert_mask"))]
+    assert all(type(v).__module__.split(".")[0] in ("numpy", "builtins", "cdpc") for v in vars(view).values())
+    for array in _arrays_in(view):
+        if array.dtype.kind == "f":
+            assert not np.isin(rewards, array).any() and not np.isin(returns, array).any()
+            assert not np.isin(rewards.astype(np.float32), array.astype(np.float32)).any()
+    blob = pickle.dumps(view)
+    for value in np.concatenate([rewards[:50], returns]):
+        assert np.float64(value).tobytes() not in blob
+        assert np.float32(value).tobytes() not in blob
+    assert not any(np.isin(returns, np.array([v for v in _numbers(view.metadata)], dtype=float)))
+
+
+def _numbers(obj):
+    if isinstance(obj, dict):
+        for v in obj.values():
+            yield from _numbers(v)
+    elif isinstance(obj, (list, tuple)):
+        for v in obj:
+            yield from _numbers(v)
+    elif isinstance(obj, (int, float)) and not isinstance(obj, bool):
+        yield obj
+
+
+def test_zeroing_the_stored_rewards_after_labelling_changes_nothing_a_learner_computes(episodes, tmp_path):
+    path = write_dataset(tmp_path / "target", episodes, env_id=ENV, metadata=METADATA)
+    settings = PreferenceSettings(n_pairs=25, n_heldout_pairs=3, heldout_fraction=0.3, seed=1)
+    make_preferences(true_returns(path), settings).save(tmp_path / "labels.npz")
+
+    def what_a_reward_free_learner_computes():
+        view = load_learner_dataset(path, expected_metadata=METADATA)
+        labels = PreferenceLabels.load(tmp_path / "labels.npz", settings)
+        scores = fit_bradley_terry(labels.train(), view.n_episodes)
+        arrays = [view.observations, view.actions, view.terminations, view.truncations, view.episode_lengths,
+                  view.transitions.states, view.transitions.next_states]
+        return arrays, scores, top_fraction(scores, 0.2), win_rate_scores(labels.train(), view.n_episodes)
+
+    before = what_a_reward_free_learner_computes()
+    zeroed = [dataclasses.replace(e, rewards=np.zeros_like(e.rewards)) for e in episodes]
+    write_dataset(path, zeroed, env_id=ENV, metadata=METADATA)
+    assert not true_returns(path).any()  # the rewards on disk really are zero now
+    after = what_a_reward_free_learner_computes()
+
+    for a, b in zip(before[0], after[0]):
+        assert a.dtype == b.dtype and a.tobytes() == b.tobytes()
+    for a, b in zip(before[1:], after[1:]):
+        assert a.tobytes() == b.tobytes()
+
+    # Editing the rewards in place, behind the writer's back, is caught as tampering.
+    with h5py.File(path / "data" / "main_data.hdf5", "r+") as file:
+        file["episode_0/rewards"][:] = 1.0
+    with pytest.raises(DatasetCorruptError, match="altered"):
+        load_learner_dataset(path)
+
+
+# Code that may read true target rewards (DESIGN.md §4: the teacher, the *-TR baselines,
+# evaluation) and the one module that opens Minari files. Extend these sets deliberately.
+MAY_READ_TRUE_REWARDS = ("cdpc/data/__init__.py", "cdpc/data/firewall.py", "cdpc/data/preferences.py",
+                         "cdpc/evaluate.py", "cdpc/baselines/sac_off_tr.py", "cdpc/baselines/cat_tr.py")
+MAY_OPEN_DATASET_FILES = ("cdpc/data/store.py",)
+
+
+def test_only_privileged_code_names_the_true_reward_accessors():
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    offenders = []
+    for file in sorted((root / "cdpc").rglob("*.py")):
+        relative = file.relative_to(root).as_posix()
+        text = file.read_text()
+        if any(name in text for name in ("read_true_rewards", "true_returns", "read_behaviour")) \
+                and not relative.startswith(MAY_READ_TRUE_REWARDS):
+            offenders.append(f"{relative} reads true rewards")
+        if any(f"import {lib}" in text or f"from {lib}" in text for lib in ("minari", "h5py")) \
+                and not relative.startswith(MAY_OPEN_DATASET_FILES) and "robosuite" not in relative:
+            offenders.append(f"{relative} opens dataset files directly")
+    assert not offenders, "reward firewall: " + "; ".join(offenders)
+
+
+# ------------------------------------------------------------------ the teacher
+
+
+@pytest.fixture(scope="module")
+def synthetic_returns():
+    return np.random.default_rng(7).normal(size=1000)
+
+
+def test_deterministic_labels_agree_with_the_returns(synthetic_returns):
+    R = synthetic_returns
+    labels = make_preferences(R, PreferenceSettings(n_pairs=2000, seed=2))
+    assert set(np.unique(labels.label)) <= {0.0, 1.0}
+    assert np.array_equal(labels.label == 1.0, R[labels.first] > R[labels.second])
+    assert 0.4 < labels.label.mean() < 0.6  # pairs are shown in random order
+    pairs = set(map(frozenset, zip(labels.first.tolist(), labels.second.tolist())))
+    assert len(pairs) == 2000  # distinct pairs
+
+
+def test_bradley_terry_labels_follow_the_sigmoid(synthetic_returns):
+    R = synthetic_returns
+    settings = PreferenceSettings(n_pairs=20000, teacher="bradley_terry", temperature=0.5, seed=3)
+    labels = make_preferences(R, settings)
+    p_first = 1 / (1 + np.exp(-(R[labels.first] - R[labels.second]) / 0.5))
+    for low, high in ((0.0, 0.3), (0.3, 0.7), (0.7, 1.0)):
+        band = (p_first >= low) & (p_first < high)
+        assert abs(labels.label[band].mean() - p_first[band].mean()) < 0.02
+    cold = make_preferences(R, dataclasses.replace(settings, temperature=1e-6))
+    assert np.mean(cold.label == (R[cold.first] > R[cold.second])) > 0.999
+
+
+@pytest.mark.parametrize("ratio", [0.1, 0.2, 0.5])
+def test_flip_ratio_measured_on_a_large_sample(synthetic_returns, ratio):
+    R = synthetic_returns
+    settings = PreferenceSettings(n_pairs=20000, seed=4, flip_ratio=ratio)
+    labels = make_preferences(R, settings)
+    truth = (R[labels.first] > R[labels.second]).astype(float)
+    assert abs(np.mean(labels.label != truth) - ratio) < 0.02
+    clean = make_preferences(R, dataclasses.replace(settings, flip_ratio=0.0))
+    assert np.array_equal(clean.first, labels.first) and np.array_equal(clean.second, labels.second)
+
+
+def test_equal_threshold_gives_equal_labels():
+    R = np.arange(40, dtype=float)
+    labels = make_preferences(R, PreferenceSettings(n_pairs=500, equal_threshold=2.0, flip_ratio=0.5, seed=5))
+    diff = np.abs(R[labels.first] - R[labels.second])
+    assert np.array_equal(labels.label == 0.5, diff <= 2.0)
+    assert 0 < (labels.label == 0.5).sum() < 500
+
+
+def test_heldout_pairs_never_share_a_trajectory_with_training_pairs(synthetic_returns):
+    R = synthetic_returns
+    settings = PreferenceSettings(n_pairs=3000, n_heldout_pairs=400, heldout_fraction=0.25, flip_ratio=0.5, seed=6)
+    labels = make_preferences(R, settings)
+    train, held = labels.train(), labels.heldout_pairs()
+    assert (len(train), len(held)) == (3000, 400)
+    train_ids = set(train.first) | set(train.second)
+    held_ids = set(held.first) | set(held.second)
+    assert not train_ids & held_ids and len(held_ids) <= 250
+    # held-out labels are the teacher's, unflipped
+    assert np.array_equal(held.label == 1.0, R[held.first] > R[held.second])
+
+
+def test_labels_are_reproducible_and_round_trip(synthetic_returns, tmp_path):
+    settings = PreferenceSettings(n_pairs=300, n_heldout_pairs=20, heldout_fraction=0.1,
+                                  teacher="bradley_terry", flip_ratio=0.1, seed=8)
+    a, b = make_preferences(synthetic_returns, settings), make_preferences(synthetic_returns, settings)
+    assert all(np.array_equal(getattr(a, n), getattr(b, n)) for n in ("first", "second", "label", "heldout"))
+    c = make_preferences(synthetic_returns, dataclasses.replace(settings, seed=9))
+    assert not np.array_equal(a.first, c.first)
+
+    a.save(tmp_path / "labels.npz")
+    loaded = PreferenceLabels.load(tmp_path / "labels.npz", settings)
+    assert loaded.content_hash() == a.content_hash() and loaded.settings == settings
+    assert json.loads((tmp_path / "labels.npz.json").read_text())["n_pairs"] == 320
+    with pytest.raises(ValueError, match="other settings; differing: seed"):
+        PreferenceLabels.load(tmp_path / "labels.npz", dataclasses.replace(settings, seed=1))
+    raw = (tmp_path / "labels.npz").read_bytes()
+    (tmp_path / "cut.npz").write_bytes(raw[: len(raw) // 2])
+    with pytest.raises(ValueError, match="cut.npz"):
+        PreferenceLabels.load(tmp_path / "cut.npz")
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"flip_ratio": 1.5}, r"flip_ratio must be in \[0, 1\], got 1.5"),
+    ({"teacher": "oracle"}, "teacher must be one of deterministic, bradley_terry; got 'oracle'"),
+    ({"temperature": 0.0}, "temperature must be > 0"),
+    ({"equal_threshold": -1.0}, "equal_threshold must be >= 0"),
+    ({"n_pairs": 0}, "n_pairs must be an integer >= 1"),
+    ({"heldout_fraction": 1.0}, r"heldout_fraction must be in \[0, 1\)"),
+    ({"n_heldout_pairs": 5}, "n_heldout_pairs=5 needs heldout_fraction > 0"),
+])
+def test_bad_settings_are_refused_with_the_parameter_named(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        PreferenceSettings(**{"n_pairs": 10, **kwargs})
+
+
+def test_impossible_requests_are_refused():
+    with pytest.raises(ValueError, match="n_pairs=46 is more than the 45 distinct pairs of 10 trajectories"):
+        make_preferences(np.arange(10.0), PreferenceSettings(n_pairs=46))
+    with pytest.raises(ValueError, match="n_heldout_pairs"):
+        make_preferences(np.arange(10.0), PreferenceSettings(n_pairs=5, n_heldout_pairs=5, heldout_fraction=0.3))
+    with pytest.raises(ValueError, match="returns must be"):
+        make_preferences(np.array([1.0, np.nan]), PreferenceSettings(n_pairs=1))
+
+
+# ------------------------------------------------------------------ ranking
+
+
+def test_bradley_terry_ranking_recovers_the_returns_from_labels_alone():
+    R = np.random.default_rng(11).normal(size=200)
+    labels = make_preferences(R, PreferenceSettings(n_pairs=3000, seed=12))
+    scores = fit_bradley_terry(labels, 200)
+    assert spearman(scores, R) > 0.9
+    assert np.array_equal(scores, fit_bradley_terry(labels, 200))  # deterministic
+    assert spearman(win_rate_scores(labels, 200), R) > 0.9
+    best = top_fraction(scores, 0.1)
+    assert len(best) == 20 and np.mean(R[best] > np.quantile(R, 0.8)) > 0.8
+    for function in (ranking.fit_bradley_terry, ranking.win_rate_scores, ranking.top_fraction):
+        params = inspect.signature(function).parameters
+        assert not [p for p in params if "return" in p or "reward" in p]
+
+
+def test_top_fraction_order_ties_and_bad_fraction():
+    assert list(top_fraction(np.array([0.1, 0.5, 0.5, -1.0]), 0.5)) == [1, 2]
+    assert list(top_fraction(np.array([3.0, 1.0, 2.0]), 0.01)) == [0]
+    with pytest.raises(ValueError, match="fraction must be in"):
+        top_fraction(np.zeros(3), 0.0)
