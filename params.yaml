@@ -36,8 +36,11 @@ experts:              # SAC experts: pi_src for sources, the D_tar expert for ta
     gradient_steps: 1
   source_steps:       # SAC steps per source env (key: gym id without "cdpc/"); stage expert_source@ENV
     Reacher-obsreward-v0: 30000
-  target_steps:       # per target env; stage expert_target@ENV
+  target_steps:       # per target env; stage expert_target@ENV (the whole Reacher family)
     Reacher-3joints-v0: 40000
+    Reacher-4joints-v0: 40000
+    Reacher-5joints-v0: 40000
+    Reacher-6joints-v0: 40000
 
 data:                 # datasets (stages data_target@ENV, data_source@ENV)
   seed: 0

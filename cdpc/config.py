@@ -295,11 +295,19 @@ def parse(raw: Any, source: str = "params.yaml") -> Params:
     return params
 
 
+# Mappings a profile replaces whole instead of merging: they choose a set of envs.
+REPLACED_BY_PROFILES = ("source_steps", "target_steps")
+
+
 def merge(base: dict, override: dict) -> dict:
-    """Deep-merge `override` into a copy of `base` (mappings merge, everything else replaces)."""
+    """Deep-merge `override` into a copy of `base`.
+
+    Mappings merge key by key, except those named in REPLACED_BY_PROFILES (a profile lists
+    the envs it wants, and only those); everything else is replaced.
+    """
     out = copy.deepcopy(base)
     for key, value in override.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
+        if isinstance(value, dict) and isinstance(out.get(key), dict) and key not in REPLACED_BY_PROFILES:
             out[key] = merge(out[key], value)
         else:
             out[key] = copy.deepcopy(value)

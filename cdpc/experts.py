@@ -384,6 +384,7 @@ def train_expert(
     checkpoint_every: int,
     progress: bool = True,
     torch_threads: int = 1,
+    env_kwargs: dict | None = None,
 ) -> ExpertReport:
     """Train (or resume training) a SAC expert for `env_id` up to `total_steps` env steps.
 
@@ -394,6 +395,8 @@ def train_expert(
     reseeded with seed + resumed step. Same seed, settings and resume points -> same result.
 
     torch_threads: intra-op threads on CPU while training (restored afterwards).
+    env_kwargs: passed to `make_env` for the training and evaluation envs (e.g. a shorter
+    horizon in tests); part of the checkpoint's identity.
     """
     # Check everything cheap before any long compute.
     for name, value in (("total_steps", total_steps), ("eval_every", eval_every),
@@ -404,19 +407,22 @@ def train_expert(
     out_dir = Path(out_dir)
     ckpt_dir = out_dir / CHECKPOINT_DIR
     device = _training_device()
-    env = make_env(env_id)  # unknown env -> KeyError listing the known ones
-    eval_env = make_env(env_id)
+    env_kwargs = dict(env_kwargs or {})
+    env = make_env(env_id, **env_kwargs)  # unknown env -> KeyError listing the known ones
+    eval_env = make_env(env_id, **env_kwargs)
     identity = {"env_id": env_id, "seed": int(seed), "sac": sac.to_dict()}
+    if env_kwargs:
+        identity["env_kwargs"] = env_kwargs
 
     try:
         with _torch_threads(device, torch_threads):
             # Resume or start fresh.
             state = _read_checkpoint_state(ckpt_dir)
-            if state is not None and {k: state[k] for k in identity} != identity:
-                differs = [k for k in identity if state[k] != identity[k]]
+            if state is not None and {k: state.get(k) for k in identity} != identity:
+                differs = [k for k in identity if state.get(k) != identity[k]]
                 warnings.warn(
                     f"checkpoint {ckpt_dir} was made with another {', '.join(differs)} "
-                    f"({ {k: state[k] for k in differs} } vs { {k: identity[k] for k in differs} }); "
+                    f"({ {k: state.get(k) for k in differs} } vs { {k: identity[k] for k in differs} }); "
                     "starting over.",
                     stacklevel=2,
                 )

@@ -449,7 +449,7 @@ def train_tabular_decoders(
 
 def _train(world, trajectories, pairs, use_preferences, n_inits, steps, lr, init_scale,
            dcc_weight, marginal_weight, entropy_start, anneal_fraction, seed, progress) -> LearnedDecoders:
-    from tqdm.auto import trange
+    from tqdm import trange
 
     gen = torch.Generator().manual_seed(seed)
     n = world.n_states

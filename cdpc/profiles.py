@@ -4,7 +4,7 @@
     cdpc-profile paper --dry-run  # print the command only
 
 A profile (profiles/<name>.yaml) overrides part of params.yaml. The merged params are
-validated first; then every overridden value goes to `dvc exp run` as a `-S key=value`,
+validated first; then every value it changes goes to `dvc exp run` as a `-S key=value`,
 so DVC records the experiment (`dvc exp show`) and params.yaml holds the profile's
 values afterwards (`git checkout params.yaml` returns to the default profile).
 """
@@ -40,12 +40,30 @@ def _leaves(tree: dict, prefix: str = "") -> list[tuple[str, object]]:
     return out
 
 
+def overrides(base: dict, merged: dict) -> list[str]:
+    """DVC `-S` overrides that turn params `base` into `merged` (Hydra's grammar).
+
+    key=value changes a value, +key=value adds a key params.yaml lacks, ~key removes one
+    (a profile replaces the env mappings whole).
+    """
+    base_leaves, merged_leaves = dict(_leaves(base)), dict(_leaves(merged))
+    out = []
+    for key, value in merged_leaves.items():
+        if key not in base_leaves:
+            out.append(f"+{key}={_hydra_value(value)}")
+        elif base_leaves[key] != value:
+            out.append(f"{key}={_hydra_value(value)}")
+    out += [f"~{key}" for key in base_leaves if key not in merged_leaves]
+    return out
+
+
 def dvc_command(root: Path, profile: str, extra: list[str] | None = None) -> list[str]:
     config.load(root / "params.yaml", profile=profile)  # validate before running anything
-    overrides = config.profile_overrides(root, profile)
+    base = config.load_raw(root / "params.yaml")
+    merged = config.load_raw(root / "params.yaml", profile=profile)
     command = [sys.executable, "-m", "dvc", "exp", "run"]  # the dvc of this environment
-    for key, value in _leaves(overrides):
-        command += ["-S", f"{key}={_hydra_value(value)}"]
+    for override in overrides(base, merged):
+        command += ["-S", override]
     return command + list(extra or [])
 
 

@@ -126,7 +126,9 @@ def run(name: str, item: str | None = None, root: Path | None = None, profile: s
         parameters.write_text(yaml.safe_dump(stage.parameters(params, item)))
         partial = executed.with_name(f".{executed.stem}.partial.ipynb")
         papermill = [sys.executable, "-m", "papermill"]  # the one in this environment
-        command = [*papermill, "-k", KERNEL, "--cwd", str(root), "-f", str(parameters), str(source), str(partial)]
+        # --log-output streams the cells' output (progress bars included) to this terminal.
+        command = [*papermill, "-k", KERNEL, "--cwd", str(root), "--log-output", "-f", str(parameters),
+                   str(source), str(partial)]
         print("$ papermill", " ".join(command[3:]), flush=True)
         result = subprocess.run(command, cwd=root)
         if result.returncode != 0:

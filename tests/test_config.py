@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+
 import pytest
 import yaml
 
@@ -130,9 +132,12 @@ def test_unknown_stage():
 
 
 def test_a_task_needs_its_experts_listed(raw):
-    raw["study"]["tasks"] = ["reacher-3joints", "reacher-4joints"]
+    raw["study"]["tasks"] = ["reacher-3joints", "halfcheetah-3legs"]
     message = _error(raw)
-    assert "reacher-4joints" in message and "Reacher-4joints-v0" in message and "experts.target_steps" in message
+    assert "halfcheetah-3legs" in message and "HalfCheetah-obsreward-v0" in message and "experts.source_steps" in message
+    raw["experts"]["source_steps"]["HalfCheetah-obsreward-v0"] = 100
+    message = _error(raw)
+    assert "HalfCheetah-3legs-v0" in message and "experts.target_steps" in message
 
 
 def test_a_source_env_is_not_a_target(raw):
@@ -173,5 +178,32 @@ def test_profile_command_passes_every_override_to_dvc():
     assert command[1:4] == ["-m", "dvc", "exp"] and "run" in command
     overrides = [command[i + 1] for i, arg in enumerate(command) if arg == "-S"]
     assert "gridworld.n_inits=20" in overrides
-    assert "study.tasks=[reacher-3joints]" in overrides
+    assert "study.tasks=[reacher-3joints]" not in overrides  # unchanged values are not passed
     assert "experts.target_steps.Reacher-3joints-v0=300" in overrides
+    assert "~experts.target_steps.Reacher-4joints-v0" in overrides  # a profile chooses its envs
+
+
+def test_profile_overrides_reproduce_the_merged_params():
+    """Applying the -S overrides to params.yaml gives exactly what config.load(profile) sees."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    from cdpc import profiles
+
+    for profile in ("smoke", "paper"):
+        base = config.load_raw(ROOT / "params.yaml")
+        result = copy.deepcopy(base)
+        for override in OverridesParser.create().parse_overrides(profiles.overrides(base, config.load_raw(ROOT / "params.yaml", profile))):
+            *path, last = override.key_or_group.split(".")
+            node = result
+            for key in path:
+                node = node[key]
+            if override.is_delete():
+                del node[last]
+            else:
+                node[last] = override.value()
+        assert result == config.load_raw(ROOT / "params.yaml", profile), profile
+
+
+def test_profiles_replace_env_mappings_whole():
+    smoke = config.load(ROOT / "params.yaml", profile="smoke")
+    assert list(smoke.experts.target_steps) == ["Reacher-3joints-v0"]

@@ -292,7 +292,8 @@ def test_zeroing_the_stored_rewards_after_labelling_changes_nothing_a_learner_co
 # Code that may read true target rewards (DESIGN.md §4: the teacher, the *-TR baselines,
 # evaluation) and the one module that opens Minari files. Extend these sets deliberately.
 MAY_READ_TRUE_REWARDS = ("cdpc/data/__init__.py", "cdpc/data/firewall.py", "cdpc/data/preferences.py",
-                         "cdpc/evaluate.py", "cdpc/baselines/sac_off_tr.py", "cdpc/baselines/cat_tr.py")
+                         "cdpc/evaluate.py", "cdpc/baselines/sac_off_tr.py", "cdpc/baselines/cat_tr.py",
+                         "notebooks/target_data.py")  # the teacher's stage
 MAY_OPEN_DATASET_FILES = ("cdpc/data/store.py",)
 
 
@@ -301,7 +302,7 @@ def test_only_privileged_code_names_the_true_reward_accessors():
 
     root = Path(__file__).resolve().parents[1]
     offenders = []
-    for file in sorted((root / "cdpc").rglob("*.py")):
+    for file in sorted([*(root / "cdpc").rglob("*.py"), *(root / "notebooks").glob("*.py")]):
         relative = file.relative_to(root).as_posix()
         text = file.read_text()
         if any(name in text for name in ("read_true_rewards", "true_returns", "read_behaviour")) \

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 from typing import Callable, Literal
 
 import numpy as np
-from tqdm.auto import tqdm
+from tqdm import tqdm  # text bar: readable in logs and papermill output
 
 from cdpc.envs import make_env
 
