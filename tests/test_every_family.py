@@ -1,7 +1,8 @@
-"""Every env family goes through experts and data at smoke scale (the paper profile's tasks).
+"""Every env of every task goes through experts and data at smoke scale.
 
-The pipeline runs reacher-3joints by default; these check the same library calls on one
-source and one target of the other families: HalfCheetah, Walker2d and robosuite.
+The default pipeline runs the Reacher family; the paper profile adds HalfCheetah,
+Walker2d and robosuite envs. These check the same library calls on every one of them,
+with short episodes and a tiny SAC.
 """
 
 from __future__ import annotations
@@ -9,26 +10,20 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cdpc import data as datasets, experts
-from cdpc.envs import make_env
+from cdpc import config, data as datasets, experts
+from cdpc.envs import ENV_IDS, make_env
 
 TINY_SAC = experts.SACSettings(buffer_size=2000, learning_starts=50, batch_size=32, net_arch=(32, 32))
 
 
-@pytest.mark.parametrize(
-    "env_id, role, transitions",
-    [
-        ("cdpc/HalfCheetah-obsreward-v0", "source", 300),
-        ("cdpc/HalfCheetah-3legs-v0", "target", 300),
-        ("cdpc/Walker2d-head-v0", "target", 300),
-        ("cdpc/HalfCheetah-stand-v0", "target", 300),
-        ("cdpc/IIWA-Lift-v0", "target", 120),
-        ("cdpc/Panda-Stack-v0", "source", 120),
-    ],
-)
-def test_expert_and_dataset_for_every_family(tmp_path, env_id, role, transitions):
+@pytest.mark.parametrize("key", list(ENV_IDS))
+def test_expert_and_dataset_for_every_env(tmp_path, key):
+    env_id = ENV_IDS[key]
+    role = "source" if key in config.SOURCE_ENVS else "target"
+    robosuite = "Panda" in key or "IIWA" in key
+    transitions = 120 if robosuite else 300
     # Short episodes keep evaluation cheap: robosuite's horizon and gymnasium's time limit.
-    kwargs = {"horizon": 40} if "Panda" in env_id or "IIWA" in env_id else {"max_episode_steps": 40}
+    kwargs = {"horizon": 40} if robosuite else {"max_episode_steps": 40}
     report = experts.train_expert(env_id, 100, tmp_path / "expert", sac=TINY_SAC, seed=0, eval_every=100,
                                   eval_episodes=1, checkpoint_every=100, progress=False, env_kwargs=kwargs)
     assert report.steps == 100 and np.isfinite(report.return_mean)
