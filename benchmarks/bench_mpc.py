@@ -1,0 +1,164 @@
+"""Benchmark one cross-domain MPC control step of each planner on CPU (issue 5's speed target).
+
+    .venv/bin/python benchmarks/bench_mpc.py [--repeats 20] [--threads 1 2] [--samples 50 1000]
+
+A control step = everything the agent does between observing s_t and acting, at h = 20 on
+Reacher-3joints sizes (target state 13, action 3; source state 10, source action 2):
+- the BC policy (MLP 64-128-64-32 GELU, tanh) rolled through the learned dynamics (the nominal
+  sequence, or for the paper's planner the m noisy closed-loop candidates);
+- the cross-domain score: the m candidates through the dynamics (an ensemble of 5 MLPs, each
+  `--layers` hidden layers of 250, ReLU, predicting state deltas; each candidate is propagated by
+  one member, members batched in one bmm), decoded by a 1-layer LSTM(128) + MLP 128-64-10, and
+  scored by the torch Reacher source reward with zero source actions (cdpc.mpc.cross_domain_score).
+Weights are random: only the time matters. Median wall time of --repeats steps after warm-up.
+Targets (issue 5): <= 5 ms at m = 50, <= 20 ms at m = 1000 (the authors' code: 237 ms at m = 50).
+A second table times the planners alone on a toy score (-|actions|², no models): the
+planners' own overhead, separated from the cost of the models they call.
+Prints markdown tables.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import torch
+from torch import nn
+
+from cdpc import mpc
+from cdpc.envs.source_rewards import reacher_reward
+
+D_TAR, A_TAR, D_SRC, A_SRC, HORIZON, MEMBERS = 13, 3, 10, 2, 20, 5
+
+
+class EnsembleDynamics(nn.Module):
+    """MEMBERS MLPs as stacked weights: one bmm a layer for all members (mbrl-lib style)."""
+
+    def __init__(self, layers: int, hidden: int = 250):
+        super().__init__()
+        sizes = [D_TAR + A_TAR] + [hidden] * layers + [D_TAR]
+        self.weights = nn.ParameterList(
+            nn.Parameter(torch.randn(MEMBERS, i, o) / i ** 0.5) for i, o in zip(sizes, sizes[1:]))
+        self.biases = nn.ParameterList(nn.Parameter(torch.zeros(MEMBERS, 1, o)) for o in sizes[1:])
+
+    def step(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """Next states [N, d]: candidate i is propagated by member i mod MEMBERS (N padded up)."""
+        n = states.shape[0]
+        per_member = -(-n // MEMBERS)
+        x = torch.cat([states, actions], -1)
+        if per_member * MEMBERS != n:
+            x = torch.cat([x, x.new_zeros(per_member * MEMBERS - n, x.shape[1])])
+        x = x.view(MEMBERS, per_member, -1)
+        for i, (w, b) in enumerate(zip(self.weights, self.biases)):
+            x = torch.baddbmm(b, x, w)
+            if i + 1 < len(self.weights):
+                x = torch.relu(x)
+        return states + 0.01 * x.reshape(MEMBERS * per_member, -1)[:n]
+
+    def rollout(self, state: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """Target trajectories [N, h+1, d] from one state [d] under actions [N, h, a]."""
+        states = [state.expand(actions.shape[0], -1)]
+        for t in range(actions.shape[1]):
+            states.append(self.step(states[-1], actions[:, t]))
+        return torch.stack(states, 1)
+
+
+class Decoder(nn.Module):
+    """φ⁻¹ as in the authors' code: 1-layer LSTM(128), then 128 -> 64 -> d_src."""
+
+    def __init__(self):
+        super().__init__()
+        self.lstm = nn.LSTM(D_TAR, 128, batch_first=True)
+        self.head = nn.Sequential(nn.Linear(128, 64), nn.ReLU(), nn.Linear(64, D_SRC))
+
+    def forward(self, traj: torch.Tensor) -> torch.Tensor:
+        return self.head(self.lstm(traj)[0])
+
+
+def bc_policy() -> nn.Module:
+    sizes = [D_TAR, 64, 128, 64, 32]
+    layers: list[nn.Module] = []
+    for i, o in zip(sizes, sizes[1:]):
+        layers += [nn.Linear(i, o), nn.GELU()]
+    return nn.Sequential(*layers, nn.Linear(32, A_TAR), nn.Tanh())
+
+
+def control_step(name: str, samples: int, state, dynamics, decoder, policy, planner) -> torch.Tensor:
+    """One MPC step from observation to action, the way the agent will run it."""
+    if name == "random shooting (closed-loop BC, paper)":
+        proposal = mpc.closed_loop_proposal(state, policy, dynamics.step, HORIZON, noise_std=0.01,
+                                            generator=planner._generator(state.device))
+        # the candidates' target states come from sampling: one model rollout, not two
+        score = mpc.cross_domain_score(state, proposal.rollout, decoder, reacher_reward, A_SRC)
+        return planner.plan(None, score, sample_sequences=proposal)
+    score = mpc.cross_domain_score(state, dynamics.rollout, decoder, reacher_reward, A_SRC)
+    nominal = mpc.closed_loop_proposal(state, policy, dynamics.step, HORIZON, noise_std=0.0)(1)[0]
+    return planner.plan(nominal, score)
+
+
+def make_planner(name: str, samples: int, iterations: int) -> mpc.Planner:
+    if name.startswith("random shooting"):
+        return mpc.RandomShooting(HORIZON, samples, noise_std=0.01, noise_on="first")
+    if name.startswith("CEM"):
+        return mpc.CEM(HORIZON, samples, elites=max(1, samples // 10), iterations=iterations)
+    return mpc.MPPI(HORIZON, samples, iterations=iterations)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--repeats", type=int, default=20)
+    parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    parser.add_argument("--samples", type=int, nargs="+", default=[50, 1000])
+    parser.add_argument("--iterations", type=int, default=3, help="CEM/MPPI iterations (m samples each)")
+    parser.add_argument("--layers", type=int, default=5, help="hidden layers of 250 per dynamics member")
+    args = parser.parse_args()
+
+    torch.manual_seed(0)
+    dynamics, decoder, policy = EnsembleDynamics(args.layers).eval(), Decoder().eval(), bc_policy().eval()
+    state = torch.randn(D_TAR)
+    names = ["random shooting (closed-loop BC, paper)", "random shooting (open-loop)",
+             f"CEM ({args.iterations} iterations)", f"MPPI ({args.iterations} iterations)"]
+
+    print(f"dynamics: {MEMBERS} members x {args.layers} hidden layers of 250; h = {HORIZON}; "
+          f"median of {args.repeats} control steps (ms)\n")
+    print("| planner | m | " + " | ".join(f"{t} thread{'s' * (t > 1)}" for t in args.threads) + " |")
+    print("|---|---|" + "---|" * len(args.threads))
+    for name in names:
+        for samples in args.samples:
+            cells = []
+            for threads in args.threads:
+                torch.set_num_threads(threads)
+                planner = make_planner(name, samples, args.iterations)
+                times = []
+                with torch.inference_mode():
+                    for i in range(args.repeats + 3):  # 3 warm-up steps
+                        start = time.perf_counter()
+                        control_step(name, samples, state, dynamics, decoder, policy, planner)
+                        if i >= 3:
+                            times.append(time.perf_counter() - start)
+                cells.append(f"{1e3 * statistics.median(times):.1f}")
+            print(f"| {name} | {samples} | " + " | ".join(cells) + " |", flush=True)
+
+    print(f"\nplanners alone, toy score -|actions|^2 (ms)\n")
+    print("| planner | m | " + " | ".join(f"{t} thread{'s' * (t > 1)}" for t in args.threads) + " |")
+    print("|---|---|" + "---|" * len(args.threads))
+    nominal = torch.zeros(HORIZON, A_TAR)
+    for name in names[1:]:
+        for samples in args.samples:
+            cells = []
+            for threads in args.threads:
+                torch.set_num_threads(threads)
+                planner = make_planner(name, samples, args.iterations)
+                times = []
+                for i in range(args.repeats + 3):
+                    start = time.perf_counter()
+                    planner.plan(nominal, lambda actions: -actions.square().sum((-2, -1)))
+                    if i >= 3:
+                        times.append(time.perf_counter() - start)
+                cells.append(f"{1e3 * statistics.median(times):.2f}")
+            print(f"| {name} | {samples} | " + " | ".join(cells) + " |", flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,22 @@
+"""Learned models of the study: the state decoder/encoder, the target dynamics, the BC policy.
+
+Modules:
+  normalizer  per-dimension statistics stored in each model; the shared checkpoint format
+  decoder     StateDecoder φθ⁻¹ (LSTM, target→source) and StateEncoder φω (MLP, source→target)
+  dynamics    EnsembleDynamics (members batched in one matmul a layer) and its training loop
+  bc          BCPolicy (tanh-bounded MLP) and its training loop
+
+Every model here learns behind the reward firewall: it receives states and actions only.
+"""
+
+from cdpc.models.bc import BCPolicy, train_bc
+from cdpc.models.decoder import StateDecoder, StateEncoder
+from cdpc.models.dynamics import EnsembleDynamics, EnsembleLinear, dynamics_normalizers, train_dynamics
+from cdpc.models.normalizer import Checkpointed, Normalizer
+
+__all__ = [
+    "BCPolicy", "train_bc",
+    "StateDecoder", "StateEncoder",
+    "EnsembleDynamics", "EnsembleLinear", "dynamics_normalizers", "train_dynamics",
+    "Checkpointed", "Normalizer",
+]

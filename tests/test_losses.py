@@ -1,0 +1,103 @@
+"""Each loss of Eq. 2–5 against a computation by hand."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from cdpc import losses
+from cdpc.envs.simulate import simulate
+from cdpc.envs.source_rewards import reacher_reward
+from cdpc.envs import make_env
+
+
+def test_discounted_return_by_hand():
+    rewards = torch.tensor([[1.0, 2.0, 3.0]])
+    assert losses.discounted_return(rewards, 0.5).item() == pytest.approx(1 + 2 * 0.5 + 3 * 0.25)
+    assert losses.discounted_return(rewards, 1.0).item() == pytest.approx(6.0)
+    with pytest.raises(ValueError, match="gamma"):
+        losses.discounted_return(rewards, 1.5)
+
+
+def test_source_return_uses_the_source_reward_of_each_step():
+    states = torch.zeros(2, 4, 10, dtype=torch.float64)
+    states[..., 8] = 0.3  # fingertip - target x: distance 0.3 at every step
+    actions = torch.full((2, 3, 2), 0.5, dtype=torch.float64)
+    ret = losses.source_return(states, actions, reacher_reward, gamma=0.9)
+    per_step = -0.3 - 2 * 0.25
+    assert ret.tolist() == pytest.approx([per_step * (1 + 0.9 + 0.81)] * 2)
+    with pytest.raises(ValueError, match="one step more"):
+        losses.source_return(states[:, :3], actions, reacher_reward, gamma=0.9)
+
+
+def test_preference_loss_is_equation_2_for_strict_labels():
+    r1, r2 = torch.tensor([1.0, -2.0]), torch.tensor([0.5, 1.0])
+    labels = torch.tensor([1.0, 1.0])
+    expected = np.mean([math.log(1 + math.exp(0.5 - 1.0)), math.log(1 + math.exp(1.0 + 2.0))])
+    assert losses.preference_loss(r1, r2, labels).item() == pytest.approx(expected)
+    # The second preferred is the same as swapping the pair.
+    assert losses.preference_loss(r2, r1, 1 - labels).item() == pytest.approx(expected)
+
+
+def test_preference_loss_equal_label_is_minimal_at_equal_returns():
+    label = torch.tensor([0.5])
+    at_equal = losses.preference_loss(torch.tensor([1.0]), torch.tensor([1.0]), label).item()
+    apart = losses.preference_loss(torch.tensor([2.0]), torch.tensor([1.0]), label).item()
+    assert at_equal == pytest.approx(math.log(2)) and apart > at_equal
+
+
+def test_preference_loss_gradient_raises_the_preferred_return():
+    r1 = torch.tensor([0.0], requires_grad=True)
+    losses.preference_loss(r1, torch.tensor([0.0]), torch.tensor([1.0])).backward()
+    assert r1.grad.item() == pytest.approx(-0.5)  # d/dR1 log(1 + exp(R2 - R1)) = -σ(R2 - R1)
+
+
+def test_dcc_loss_with_the_simulator_is_zero_on_true_transitions_and_a_constant_target():
+    env = make_env("Reacher-obsreward-v0")
+    obs, _ = env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, (4, 2))
+    states = np.repeat(obs[None], 4, axis=0)
+    next_states = simulate(env, states, actions)
+    decoded = torch.tensor(states, requires_grad=True)
+    decoded_next = torch.tensor(next_states, requires_grad=True)
+    sim = lambda s, a: simulate(env, s, a)  # noqa: E731
+    loss = losses.dcc_loss_simulator(decoded, decoded_next, torch.tensor(actions), sim)
+    assert loss.item() == pytest.approx(0.0, abs=1e-12)
+    shifted = decoded_next.detach() + 0.1
+    shifted.requires_grad_()
+    loss = losses.dcc_loss_simulator(decoded, shifted, torch.tensor(actions), sim)
+    assert loss.item() == pytest.approx(10 * 0.01)  # 10 dims, each off by 0.1
+    loss.backward()
+    assert decoded.grad is None  # the simulated next state is a constant
+    np.testing.assert_allclose(shifted.grad.numpy(), 2 * 0.1 / 4)
+    env.close()
+
+
+def test_dcc_loss_with_a_learned_model_by_hand():
+    model = lambda s, a: 2 * s + a  # noqa: E731
+    decoded = torch.tensor([[1.0, 0.0]], requires_grad=True)
+    loss = losses.dcc_loss_model(decoded, torch.tensor([[2.0, 2.0]]), torch.tensor([[1.0, 1.0]]), model)
+    assert loss.item() == pytest.approx((3 - 2) ** 2 + (1 - 2) ** 2)
+    loss.backward()
+    assert decoded.grad.tolist() == [[4.0, -4.0]]  # gradient flows through the model
+    with pytest.raises(ValueError, match="source_dynamics returned shape"):
+        losses.dcc_loss_model(decoded, torch.zeros(1, 3), torch.zeros(1, 2), model)
+
+
+def test_reconstruction_loss_by_hand():
+    rec = torch.tensor([[1.0, 2.0]])
+    target = torch.tensor([[0.0, 0.0]])
+    assert losses.reconstruction_loss(rec, target).item() == pytest.approx(5.0)
+    assert losses.reconstruction_loss(rec, target, scale=torch.tensor([1.0, 2.0])).item() == pytest.approx(2.0)
+
+
+def test_total_loss_and_the_ablation_without_preferences():
+    pref, dcc, rec = torch.tensor(1.0), torch.tensor(2.0), torch.tensor(3.0)
+    assert losses.total_loss(pref, dcc, rec).item() == pytest.approx(1 + 0.1 * 2 + 0.3 * 3)
+    assert losses.total_loss(pref, dcc, rec, use_preferences=False).item() == pytest.approx(0.1 * 2 + 0.3 * 3)
+    with pytest.raises(ValueError, match="beta"):
+        losses.total_loss(pref, dcc, rec, beta_dcc=-1)
