@@ -102,7 +102,8 @@ def test_stochastic_policy_is_seeded_and_in_bounds(fresh_run):
     assert np.all(np.abs(first) <= 1.0)
     single = expert_policy(model, deterministic=False, seed=3)(obs[0])
     assert single.shape == (3,)
-    np.testing.assert_array_equal(single, first[0])
+    # A batch of 5 and a single obs may take different float32 matmul kernels: equal to round-off.
+    np.testing.assert_allclose(single, first[0], rtol=1e-5, atol=1e-6)
 
 
 def test_resumes_after_a_kill(tmp_path):
