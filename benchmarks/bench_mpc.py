@@ -10,7 +10,7 @@ Reacher-3joints sizes (target state 13, action 3; source state 10, source action
   `--layers` hidden layers of 250, ReLU, predicting state deltas; each candidate is propagated by
   one member, members batched in one bmm), decoded by a 1-layer LSTM(128) + MLP 128-64-10, and
   scored by the torch Reacher source reward with zero source actions (cdpc.mpc.cross_domain_score).
-Weights are random: only the time matters. Median wall time of --repeats steps after warm-up.
+The models are the project's own (cdpc.models) with random weights: only the time matters. Median wall time of --repeats steps after warm-up.
 Targets (issue 5): <= 5 ms at m = 50, <= 20 ms at m = 1000 (the authors' code: 237 ms at m = 50).
 A second table times the planners alone on a toy score (-|actions|², no models): the
 planners' own overhead, separated from the cost of the models they call.
@@ -24,37 +24,21 @@ import statistics
 import time
 
 import torch
-from torch import nn
-
 from cdpc import mpc
 from cdpc.envs.source_rewards import reacher_reward
+from cdpc.models import BCPolicy, EnsembleDynamics, StateDecoder
 
 D_TAR, A_TAR, D_SRC, A_SRC, HORIZON, MEMBERS = 13, 3, 10, 2, 20, 5
 
 
-class EnsembleDynamics(nn.Module):
-    """MEMBERS MLPs as stacked weights: one bmm a layer for all members (mbrl-lib style)."""
+class SpreadDynamics:
+    """The project's EnsembleDynamics as the planners use it: candidate i by member i mod M."""
 
-    def __init__(self, layers: int, hidden: int = 250):
-        super().__init__()
-        sizes = [D_TAR + A_TAR] + [hidden] * layers + [D_TAR]
-        self.weights = nn.ParameterList(
-            nn.Parameter(torch.randn(MEMBERS, i, o) / i ** 0.5) for i, o in zip(sizes, sizes[1:]))
-        self.biases = nn.ParameterList(nn.Parameter(torch.zeros(MEMBERS, 1, o)) for o in sizes[1:])
+    def __init__(self, layers: int):
+        self.model = EnsembleDynamics(D_TAR, A_TAR, members=MEMBERS, hidden=250, layers=layers).eval()
 
     def step(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """Next states [N, d]: candidate i is propagated by member i mod MEMBERS (N padded up)."""
-        n = states.shape[0]
-        per_member = -(-n // MEMBERS)
-        x = torch.cat([states, actions], -1)
-        if per_member * MEMBERS != n:
-            x = torch.cat([x, x.new_zeros(per_member * MEMBERS - n, x.shape[1])])
-        x = x.view(MEMBERS, per_member, -1)
-        for i, (w, b) in enumerate(zip(self.weights, self.biases)):
-            x = torch.baddbmm(b, x, w)
-            if i + 1 < len(self.weights):
-                x = torch.relu(x)
-        return states + 0.01 * x.reshape(MEMBERS * per_member, -1)[:n]
+        return self.model.predict(states, actions, member="spread")
 
     def rollout(self, state: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """Target trajectories [N, h+1, d] from one state [d] under actions [N, h, a]."""
@@ -64,24 +48,15 @@ class EnsembleDynamics(nn.Module):
         return torch.stack(states, 1)
 
 
-class Decoder(nn.Module):
-    """φ⁻¹ as in the authors' code: 1-layer LSTM(128), then 128 -> 64 -> d_src."""
-
-    def __init__(self):
-        super().__init__()
-        self.lstm = nn.LSTM(D_TAR, 128, batch_first=True)
-        self.head = nn.Sequential(nn.Linear(128, 64), nn.ReLU(), nn.Linear(64, D_SRC))
-
-    def forward(self, traj: torch.Tensor) -> torch.Tensor:
-        return self.head(self.lstm(traj)[0])
-
-
-def bc_policy() -> nn.Module:
-    sizes = [D_TAR, 64, 128, 64, 32]
-    layers: list[nn.Module] = []
-    for i, o in zip(sizes, sizes[1:]):
-        layers += [nn.Linear(i, o), nn.GELU()]
-    return nn.Sequential(*layers, nn.Linear(32, A_TAR), nn.Tanh())
+def median_ms(run, repeats: int, warmup: int = 3) -> float:
+    """Median wall time of `run()` in ms over `repeats` calls after `warmup` calls."""
+    times = []
+    for i in range(repeats + warmup):
+        start = time.perf_counter()
+        run()
+        if i >= warmup:
+            times.append(time.perf_counter() - start)
+    return 1e3 * statistics.median(times)
 
 
 def control_step(name: str, samples: int, state, dynamics, decoder, policy, planner) -> torch.Tensor:
@@ -115,7 +90,8 @@ def main() -> None:
     args = parser.parse_args()
 
     torch.manual_seed(0)
-    dynamics, decoder, policy = EnsembleDynamics(args.layers).eval(), Decoder().eval(), bc_policy().eval()
+    dynamics = SpreadDynamics(args.layers)
+    decoder, policy = StateDecoder(D_TAR, D_SRC).eval(), BCPolicy(D_TAR, A_TAR).eval()
     state = torch.randn(D_TAR)
     names = ["random shooting (closed-loop BC, paper)", "random shooting (open-loop)",
              f"CEM ({args.iterations} iterations)", f"MPPI ({args.iterations} iterations)"]
@@ -130,14 +106,10 @@ def main() -> None:
             for threads in args.threads:
                 torch.set_num_threads(threads)
                 planner = make_planner(name, samples, args.iterations)
-                times = []
                 with torch.inference_mode():
-                    for i in range(args.repeats + 3):  # 3 warm-up steps
-                        start = time.perf_counter()
-                        control_step(name, samples, state, dynamics, decoder, policy, planner)
-                        if i >= 3:
-                            times.append(time.perf_counter() - start)
-                cells.append(f"{1e3 * statistics.median(times):.1f}")
+                    ms = median_ms(lambda: control_step(name, samples, state, dynamics, decoder, policy, planner),
+                                   args.repeats)
+                cells.append(f"{ms:.1f}")
             print(f"| {name} | {samples} | " + " | ".join(cells) + " |", flush=True)
 
     print(f"\nplanners alone, toy score -|actions|^2 (ms)\n")
@@ -150,13 +122,9 @@ def main() -> None:
             for threads in args.threads:
                 torch.set_num_threads(threads)
                 planner = make_planner(name, samples, args.iterations)
-                times = []
-                for i in range(args.repeats + 3):
-                    start = time.perf_counter()
-                    planner.plan(nominal, lambda actions: -actions.square().sum((-2, -1)))
-                    if i >= 3:
-                        times.append(time.perf_counter() - start)
-                cells.append(f"{1e3 * statistics.median(times):.2f}")
+                ms = median_ms(lambda: planner.plan(nominal, lambda actions: -actions.square().sum((-2, -1))),
+                               args.repeats)
+                cells.append(f"{ms:.2f}")
             print(f"| {name} | {samples} | " + " | ".join(cells) + " |", flush=True)
 
 

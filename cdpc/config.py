@@ -189,7 +189,7 @@ class Params:
     preferences: PreferenceParams
 
 
-SECTIONS: dict[str, Any] = {
+SECTIONS: dict[str, type] = {
     "gridworld": GridworldParams,
     "study": StudyParams,
     "experts": ExpertParams,
@@ -213,27 +213,35 @@ def _type_ok(value: Any, types: tuple[type, ...]) -> bool:
     return isinstance(value, types)
 
 
+def _reject_unknown(given, allowed: list[str], where: str, kind: str, source: str) -> None:
+    """One error line for the first name in `given` that is not in `allowed`."""
+    for name in given:
+        if name not in allowed:
+            raise ParamsError(
+                f"{source}: unknown {kind} {where}{name}{_suggest(str(name), allowed)}; "
+                f"allowed {kind}s: {', '.join(allowed)}"
+            )
+
+
+def _check_rule(rule: Rule, value: Any, where: str, source: str) -> Any:
+    if not _type_ok(value, rule.types) or not rule.check(value):
+        raise ParamsError(f"{source}: {where} = {value!r} is not allowed: expected {rule.expected}")
+    return value
+
+
 def _parse_value(f: dataclasses.Field, value: Any, where: str, source: str) -> Any:
     if "section" in f.metadata:
         return _parse_section(f.metadata["section"], value, where, source)
     if "mapping" in f.metadata:
         return _parse_mapping(f.metadata["mapping"], value, where, source)
-    rule: Rule = f.metadata["rule"]
-    if not _type_ok(value, rule.types) or not rule.check(value):
-        raise ParamsError(f"{source}: {where} = {value!r} is not allowed: expected {rule.expected}")
-    return value
+    return _check_rule(f.metadata["rule"], value, where, source)
 
 
 def _parse_section(cls: type, raw: Any, where: str, source: str, partial: bool = False) -> Any:
     if not isinstance(raw, dict):
         raise ParamsError(f"{source}: {where} must be a mapping of keys, got {raw!r}")
     fields = {f.name: f for f in dataclasses.fields(cls)}
-    for key in raw:
-        if key not in fields:
-            raise ParamsError(
-                f"{source}: unknown key {where}.{key}{_suggest(str(key), list(fields))}; "
-                f"allowed keys: {', '.join(fields)}"
-            )
+    _reject_unknown(raw, list(fields), f"{where}.", "key", source)
     values = {}
     for name, f in fields.items():
         if name not in raw:
@@ -248,15 +256,9 @@ def _parse_mapping(spec: tuple[tuple[str, ...], type | Rule], raw: Any, where: s
     keys, value_spec = spec
     if not isinstance(raw, dict) or not raw:
         raise ParamsError(f"{source}: {where} must be a non-empty mapping, got {raw!r}")
-    for key in raw:
-        if key not in keys:
-            raise ParamsError(
-                f"{source}: unknown name {where}.{key}{_suggest(str(key), list(keys))}; "
-                f"allowed names: {', '.join(keys)}"
-            )
+    _reject_unknown(raw, list(keys), f"{where}.", "name", source)
     if isinstance(value_spec, Rule):
-        fake = field(metadata={"rule": value_spec})
-        return {key: _parse_value(fake, value, f"{where}.{key}", source) for key, value in raw.items()}
+        return {key: _check_rule(value_spec, value, f"{where}.{key}", source) for key, value in raw.items()}
     return {key: _parse_section(value_spec, value, f"{where}.{key}", source) for key, value in raw.items()}
 
 
@@ -276,20 +278,12 @@ def parse(raw: Any, source: str = "params.yaml") -> Params:
     """Validate a params mapping (as read from YAML) into typed, frozen sections."""
     if not isinstance(raw, dict):
         raise ParamsError(f"{source}: expected a mapping of sections, got {type(raw).__name__}")
-    for key in raw:
-        if key not in SECTIONS:
-            raise ParamsError(
-                f"{source}: unknown section {key!r}{_suggest(str(key), list(SECTIONS))}; "
-                f"allowed sections: {', '.join(SECTIONS)}"
-            )
+    _reject_unknown(raw, list(SECTIONS), "", "section", source)
     parsed = {}
-    for name, spec in SECTIONS.items():
+    for name, cls in SECTIONS.items():
         if name not in raw:
             raise ParamsError(f"{source}: missing section {name!r}")
-        if isinstance(spec, dataclasses.Field):
-            parsed[name] = _parse_mapping(spec.metadata["mapping"], raw[name], name, source)
-        else:
-            parsed[name] = _parse_section(spec, raw[name], name, source)
+        parsed[name] = _parse_section(cls, raw[name], name, source)
     params = Params(**parsed)
     _check_consistency(params, source)
     return params
@@ -353,10 +347,7 @@ def load(path: str | Path = "params.yaml", profile: str | None = None) -> Params
 
 
 def section_dict(params: Params, section: str) -> dict:
-    value = getattr(params, section)
-    if isinstance(value, dict):
-        return {key: dataclasses.asdict(entry) for key, entry in value.items()}
-    return dataclasses.asdict(value)
+    return dataclasses.asdict(getattr(params, section))
 
 
 def validate_section(section: str, values: dict, partial: bool = False) -> Any:
@@ -366,7 +357,7 @@ def validate_section(section: str, values: dict, partial: bool = False) -> Any:
     notebook that receives part of a section.
     """
     cls = SECTIONS.get(section)
-    if not isinstance(cls, type):
+    if cls is None:
         raise ParamsError(f"unknown section {section!r}; allowed sections: {', '.join(SECTIONS)}")
     return _parse_section(cls, values, section, "notebook parameters", partial=partial)
 

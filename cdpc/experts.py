@@ -47,6 +47,7 @@ from tqdm import tqdm  # plain text bar: readable in logs and in papermill's cap
 
 from cdpc.envs import make_env
 from cdpc.io import atomic_path, write_json, write_text
+from cdpc.threads import torch_threads
 
 # Evaluation episodes are reset with seeds far from the training seed, so the eval env never
 # replays the training env's initial states and never touches its RNG.
@@ -231,21 +232,16 @@ class _TqdmSteps(BaseCallback):
 
 @contextmanager
 def _torch_threads(device: str, threads: int) -> Iterator[None]:
-    """Use `threads` intra-op threads on CPU for the duration, then restore the old value.
+    """`threads` intra-op threads on CPU for the duration (cdpc.threads); nothing on CUDA.
 
-    Small 256x256 MLPs at batch 128 lose from a second thread: 5000 Reacher-3joints steps
-    with the paper's settings took 41-43 s with 1 thread and 66 s with 2 on the 2-core dev
-    machine (identical results). One thread also leaves the other core to a parallel stage.
+    5000 Reacher-3joints steps with the paper's settings took 41-43 s with 1 thread and
+    66 s with 2 on the 2-core dev machine (identical results).
     """
     if device != "cpu":
         yield
         return
-    previous = torch.get_num_threads()
-    torch.set_num_threads(threads)
-    try:
+    with torch_threads(threads):
         yield
-    finally:
-        torch.set_num_threads(previous)
 
 
 def _training_device() -> str:

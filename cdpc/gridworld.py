@@ -30,6 +30,9 @@ from functools import cached_property
 
 import numpy as np
 import torch
+from tqdm import trange
+
+from cdpc.threads import torch_threads
 
 ACTIONS = ("up", "down", "left", "right")
 MOVES = np.array([[-1, 0], [1, 0], [0, -1], [0, 1]])
@@ -280,7 +283,7 @@ def optimal_source_policy(world: GridWorld, tie_break_discount: float = 0.99) ->
     episode early is optimal; a discount just below 1 breaks those ties towards the
     shortest optimal path, the "well-trained" policy App. A has in mind.
     """
-    n, T = world.n_states, world.transitions
+    n = world.n_states
     values = np.zeros((n, 2))
     for _ in range(10 * n):
         q = _q_values(world, values, tie_break_discount)
@@ -292,10 +295,9 @@ def optimal_source_policy(world: GridWorld, tie_break_discount: float = 0.99) ->
 
 
 def _q_values(world: GridWorld, values: np.ndarray, gamma: float) -> np.ndarray:
-    T = world.transitions
+    nxt = world.transitions  # [n, 4]
     q = np.zeros((world.n_states, 2, N_ACTIONS))
     for collected in (0, 1):
-        nxt = T  # [n, 4]
         gets_treasure = (nxt == world.treasure) & (collected == 0)
         reward = world.treasure_reward * gets_treasure + world.goal_reward * (nxt == world.goal)
         next_collected = np.where(gets_treasure, 1, collected)
@@ -438,46 +440,34 @@ def train_tabular_decoders(
     `anneal_fraction` of the steps, keeps the maps soft until the losses have shaped
     them. The objectives are compared under the same schedule.
     """
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)  # the tensors are tiny: extra threads only contend (10-25x slower)
-    try:
-        return _train(world, trajectories, pairs, use_preferences, n_inits, steps, lr, init_scale,
-                      dcc_weight, marginal_weight, entropy_start, anneal_fraction, seed, progress)
-    finally:
-        torch.set_num_threads(threads)
-
-
-def _train(world, trajectories, pairs, use_preferences, n_inits, steps, lr, init_scale,
-           dcc_weight, marginal_weight, entropy_start, anneal_fraction, seed, progress) -> LearnedDecoders:
-    from tqdm import trange
-
-    gen = torch.Generator().manual_seed(seed)
-    n = world.n_states
-    dtype = torch.float64
-    decoder_logits = (init_scale * torch.randn(n_inits, n, n, generator=gen, dtype=dtype)).requires_grad_()
-    action_logits = (init_scale * torch.randn(n_inits, N_ACTIONS, N_ACTIONS, generator=gen, dtype=dtype)).requires_grad_()
-    optimiser = torch.optim.Adam([decoder_logits, action_logits], lr=lr)
-    states, lengths = pad(trajectories)
-    history = np.empty((steps, n_inits))
-    label = "CDPC (L_pref + L_dcc)" if use_preferences else "DCC (L_dcc)"
-    anneal_steps = max(1.0, anneal_fraction * steps)
-    for step in trange(steps, desc=f"gridworld {label}", disable=not progress, leave=False):
-        P = decoder_logits.softmax(-1)
-        Q = action_logits.softmax(-1)
-        loss = dcc_weight * soft_dcc_loss(world, P, Q) + marginal_weight * marginal_loss(P)
-        if use_preferences:
-            loss = loss + preference_loss(soft_returns(world, P, states, lengths), pairs)
-        history[step] = loss.detach().numpy()
-        temperature = entropy_start * max(0.0, 1.0 - step / anneal_steps)
-        objective = loss - temperature * (row_entropy(P) + row_entropy(Q)) / n
-        optimiser.zero_grad()
-        objective.sum().backward()  # runs are independent: the sum's gradient is each run's own
-        optimiser.step()
-    with torch.no_grad():
-        P, Q = decoder_logits.softmax(-1), action_logits.softmax(-1)
-        return LearnedDecoders(
-            decoder_probs=P.numpy(),
-            action_probs=Q.numpy(),
-            loss_history=history,
-            final_dcc_loss=soft_dcc_loss(world, P, Q).numpy(),
-        )
+    with torch_threads(1):  # the tensors are tiny: a second thread is 10-25x slower here
+        gen = torch.Generator().manual_seed(seed)
+        n = world.n_states
+        dtype = torch.float64
+        decoder_logits = (init_scale * torch.randn(n_inits, n, n, generator=gen, dtype=dtype)).requires_grad_()
+        action_logits = (init_scale * torch.randn(n_inits, N_ACTIONS, N_ACTIONS, generator=gen, dtype=dtype)).requires_grad_()
+        optimiser = torch.optim.Adam([decoder_logits, action_logits], lr=lr)
+        states, lengths = pad(trajectories)
+        history = np.empty((steps, n_inits))
+        label = "CDPC (L_pref + L_dcc)" if use_preferences else "DCC (L_dcc)"
+        anneal_steps = max(1.0, anneal_fraction * steps)
+        for step in trange(steps, desc=f"gridworld {label}", disable=not progress, leave=False):
+            P = decoder_logits.softmax(-1)
+            Q = action_logits.softmax(-1)
+            loss = dcc_weight * soft_dcc_loss(world, P, Q) + marginal_weight * marginal_loss(P)
+            if use_preferences:
+                loss = loss + preference_loss(soft_returns(world, P, states, lengths), pairs)
+            history[step] = loss.detach().numpy()
+            temperature = entropy_start * max(0.0, 1.0 - step / anneal_steps)
+            objective = loss - temperature * (row_entropy(P) + row_entropy(Q)) / n
+            optimiser.zero_grad()
+            objective.sum().backward()  # runs are independent: the sum's gradient is each run's own
+            optimiser.step()
+        with torch.no_grad():
+            P, Q = decoder_logits.softmax(-1), action_logits.softmax(-1)
+            return LearnedDecoders(
+                decoder_probs=P.numpy(),
+                action_probs=Q.numpy(),
+                loss_history=history,
+                final_dcc_loss=soft_dcc_loss(world, P, Q).numpy(),
+            )

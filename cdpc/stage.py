@@ -14,6 +14,7 @@ stage) only if every cell ran.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import subprocess
 import sys
@@ -46,10 +47,10 @@ class Stage:
 
 def _expert_parameters(role: str) -> Callable[[config.Params, str | None], dict]:
     def parameters(params: config.Params, env: str | None) -> dict:
-        experts = config.section_dict(params, "experts")
-        steps = experts.pop(f"{role}_steps")[env]
-        experts.pop("source_steps" if role == "target" else "target_steps")
-        return {"env": env, "role": role, "expert_steps": steps, **experts}
+        e = params.experts
+        return {"env": env, "role": role, "expert_steps": getattr(e, f"{role}_steps")[env], "seed": e.seed,
+                "eval_every": e.eval_every, "eval_episodes": e.eval_episodes,
+                "checkpoint_every": e.checkpoint_every, "sac": dataclasses.asdict(e.sac)}
 
     return parameters
 

@@ -21,6 +21,7 @@ from cdpc.models import (
     train_bc,
     train_dynamics,
 )
+from cdpc.threads import torch_threads
 
 ENV = "cdpc/Reacher-3joints-v0"
 
@@ -29,10 +30,8 @@ ENV = "cdpc/Reacher-3joints-v0"
 def one_torch_thread():
     """Tiny networks on a shared 2-core machine: intra-op threads only contend (measured here:
     100 BC steps took 16 s with 2 threads against 0.2 s with 1)."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+    with torch_threads(1):
+        yield
 
 
 @pytest.fixture(scope="module")

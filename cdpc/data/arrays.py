@@ -113,3 +113,14 @@ class EpisodeArrays:
             truncations=self.truncations,
             episode_index=_read_only(episode_index),
         )
+
+
+def flat_layout(fields: dict[str, list[np.ndarray]]) -> dict[str, np.ndarray]:
+    """The EpisodeArrays fields from per-episode arrays (as `store.read_episode_fields` gives)."""
+    return {
+        "observations": np.concatenate(fields["observations"]),
+        "actions": np.concatenate(fields["actions"]),
+        "terminations": np.concatenate(fields["terminations"]).astype(bool),
+        "truncations": np.concatenate(fields["truncations"]).astype(bool),
+        "episode_lengths": np.array([len(a) for a in fields["actions"]], dtype=np.int64),
+    }

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cdpc.data.arrays import EpisodeArrays
+from cdpc.data.arrays import EpisodeArrays, flat_layout
 from cdpc.data.store import read_episode_fields, user_metadata
 
 LEARNER_FIELDS = ("observations", "actions", "terminations", "truncations")
@@ -52,11 +52,7 @@ def load_learner_dataset(path: str | os.PathLike, expected_metadata: dict | None
     record, fields = read_episode_fields(path, LEARNER_FIELDS, expected_metadata)
     return TargetDataset(
         env_id=record["env_id"],
-        observations=np.concatenate(fields["observations"]),
-        actions=np.concatenate(fields["actions"]),
-        terminations=np.concatenate(fields["terminations"]).astype(bool),
-        truncations=np.concatenate(fields["truncations"]).astype(bool),
-        episode_lengths=np.array([len(a) for a in fields["actions"]], dtype=np.int64),
+        **flat_layout(fields),
         metadata=user_metadata(record),
     )
 

@@ -19,7 +19,7 @@ from functools import cached_property
 
 import numpy as np
 
-from cdpc.data.arrays import EpisodeArrays, _read_only
+from cdpc.data.arrays import EpisodeArrays, _read_only, flat_layout
 from cdpc.data.store import DatasetMismatchError, SIDECAR, read_episode_fields, user_metadata
 
 SOURCE_FIELDS = ("observations", "actions", "rewards", "terminations", "truncations", "behaviour")
@@ -58,11 +58,7 @@ def load_source_dataset(path: str | os.PathLike, expected_metadata: dict | None 
             "load target data with cdpc.data.firewall.load_learner_dataset")
     return SourceDataset(
         env_id=record["env_id"],
-        observations=np.concatenate(fields["observations"]),
-        actions=np.concatenate(fields["actions"]),
-        terminations=np.concatenate(fields["terminations"]).astype(bool),
-        truncations=np.concatenate(fields["truncations"]).astype(bool),
-        episode_lengths=np.array([len(a) for a in fields["actions"]], dtype=np.int64),
+        **flat_layout(fields),
         metadata=user_metadata(record),
         rewards=np.concatenate(fields["rewards"]),
         behaviour=np.array([str(b) for b in fields["behaviour"]]),

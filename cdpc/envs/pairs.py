@@ -51,6 +51,7 @@ def env_key(env_id: str) -> str:
 
 # Every env of every pair by its key, e.g. {"Reacher-3joints-v0": "cdpc/Reacher-3joints-v0"}.
 ENV_IDS: dict[str, str] = {env_key(i): i for ids in PAIR_ENV_IDS.values() for i in ids}
+_ROBOSUITE_ENV_IDS = frozenset(i for name in ROBOSUITE_PAIR_NAMES for i in PAIR_ENV_IDS[name])
 
 
 def make_env(env: str, **kwargs) -> gym.Env:
@@ -58,8 +59,7 @@ def make_env(env: str, **kwargs) -> gym.Env:
     env_id = ENV_IDS.get(env, env)
     if env_id not in ENV_IDS.values():
         raise KeyError(f"unknown env {env!r}; known envs: {', '.join(ENV_IDS)}")
-    robosuite_ids = {i for name in ROBOSUITE_PAIR_NAMES for i in PAIR_ENV_IDS[name]}
-    if env_id in robosuite_ids:
+    if env_id in _ROBOSUITE_ENV_IDS:
         from cdpc.envs import robosuite_pairs as family
     else:
         from cdpc.envs import mujoco_pairs as family

@@ -1,0 +1,24 @@
+"""Torch's intra-op thread count, set for a block and restored after it.
+
+The study's networks are small (tabular decoders, 256x256 MLPs at batch 128): on the
+2-core machines a second intra-op thread only contends, 1.6x to 25x slower (measured in
+cdpc.experts and cdpc.gridworld). One thread also leaves the other core to a parallel stage.
+"""
+
+from __future__ import annotations
+
+from contextlib import contextmanager
+from typing import Iterator
+
+import torch
+
+
+@contextmanager
+def torch_threads(threads: int = 1) -> Iterator[None]:
+    """Run the block with `threads` intra-op threads, then restore the previous count."""
+    previous = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(previous)
