@@ -102,6 +102,7 @@ stages:
         - data.seed
         - data.transitions
         - data.expert_ratio
+        - data.max_episode_steps
         - preferences
       outs:
         - data/target/${key}
@@ -122,11 +123,121 @@ stages:
         - data.seed
         - data.source_transitions
         - data.source_expert_ratio
+        - data.max_episode_steps
       outs:
         - data/source/${key}
         - data/notebooks/data_source/${key}.ipynb
       metrics:
         - metrics/data/${key}.json:
+            cache: false
+
+  # ---- CDPC (issue 5): per task and learning seed. The stages below depend on the whole
+  # data/target, data/source and data/experts folders: DVC cannot map a task to its env keys.
+  models:             # target dynamics, BC policy, learned source dynamics
+    matrix:
+      task: ${study.tasks}
+      seed: ${study.seeds}
+    cmd: python -m cdpc.stage models ${item.task}/${item.seed}
+    deps:
+      - notebooks/target_models.py
+      - cdpc/models
+      - cdpc/data/ranking.py
+      - data/target
+      - data/source
+    params:
+      - target_models
+      - decoder.dcc_form
+    outs:
+      - data/cdpc/${item.task}/seed${item.seed}/models
+      - data/notebooks/models/${item.task}/${item.seed}.ipynb
+    metrics:
+      - metrics/cdpc/${item.task}/seed${item.seed}/models.json:
+          cache: false
+
+  decoder:            # the state decoder by Eq. 5 (cdpc), and without L_pref (no_pref, Fig. 7)
+    matrix:
+      task: ${study.tasks}
+      seed: ${study.seeds}
+      variant: [cdpc, no_pref]
+    cmd: python -m cdpc.stage decoder ${item.task}/${item.seed}/${item.variant}
+    deps:
+      - notebooks/decoder.py
+      - cdpc/decoder_training.py
+      - cdpc/losses.py
+      - cdpc/models
+      - cdpc/envs/simulate.py
+      - cdpc/experts.py
+      - data/target
+      - data/source
+      - data/experts
+      - data/cdpc/${item.task}/seed${item.seed}/models
+    params:
+      - decoder
+    outs:
+      - data/cdpc/${item.task}/seed${item.seed}/decoder_${item.variant}:   # persist: resumes
+          persist: true
+      - data/notebooks/decoder/${item.task}/${item.seed}/${item.variant}.ipynb
+    metrics:
+      - metrics/cdpc/${item.task}/seed${item.seed}/decoder_${item.variant}.json:
+          cache: false
+
+  evaluate:           # true target returns of CDPC and the references; the decoder curve
+    matrix:
+      task: ${study.tasks}
+      seed: ${study.seeds}
+    cmd: python -m cdpc.stage evaluate ${item.task}/${item.seed}
+    deps:
+      - notebooks/evaluate.py
+      - cdpc/evaluate.py
+      - cdpc/mpc.py
+      - cdpc/imagination.py
+      - cdpc/models
+      - cdpc/experts.py
+      - data/experts
+      - data/target
+      - data/cdpc/${item.task}/seed${item.seed}/models
+      - data/cdpc/${item.task}/seed${item.seed}/decoder_cdpc
+      - data/cdpc/${item.task}/seed${item.seed}/decoder_no_pref
+    params:
+      - decoder.gamma
+      - data.max_episode_steps
+      - mpc
+      - evaluation
+    outs:
+      - data/notebooks/evaluate/${item.task}/${item.seed}.ipynb
+    metrics:
+      - metrics/cdpc/${item.task}/seed${item.seed}/evaluation.json:
+          cache: false
+      - metrics/cdpc/${item.task}/seed${item.seed}/returns.csv:
+          cache: false
+    plots:
+      - metrics/cdpc/${item.task}/seed${item.seed}/curve.csv:
+          cache: false
+          x: iteration
+          y: return_mean
+          title: "${item.task} seed ${item.seed}: decoder performance"
+          x_label: decoder training iterations
+          y_label: average validation return
+
+  cdpc_figures:       # Fig. 6, 7, 8 and the planners, aggregated over seeds
+    foreach: ${study.tasks}
+    do:
+      cmd: python -m cdpc.stage cdpc_figures ${item}
+      deps:
+        - notebooks/cdpc_figures.py
+        - cdpc/plots.py
+        - metrics/cdpc/${item}
+      params:
+        - study.seeds
+      outs:
+        - data/notebooks/cdpc_figures/${item}.ipynb
+        - figures/cdpc/${item}:
+            cache: false
+            persist: true
+      metrics:
+        - metrics/cdpc_summary/${item}.json:
+            cache: false
+        - metrics/cdpc_summary/${item}.csv:
             cache: false
 
 plots:

@@ -17,7 +17,7 @@ gridworld:            # the CII toy of Fig. 1 / App. A (stage: gridworld)
 
 study:                # the MuJoCo / robosuite stages
   tasks: [reacher-3joints]
-  seeds: 1
+  seeds: [0, 1, 2]     # learning seeds of the CDPC stages (experts and data have their own)
 
 experts:              # SAC experts: pi_src for sources, the D_tar expert for targets
   seed: 0
@@ -48,6 +48,7 @@ data:                 # datasets (stages data_target@ENV, data_source@ENV)
   expert_ratio: 0.2           # alpha: share of target-expert trajectories (Fig. 9 varies it)
   source_transitions: 20000   # source-domain rollouts, rewards kept (the source is fully accessible)
   source_expert_ratio: 0.5
+  max_episode_steps: 0        # data and evaluation; 0: each env's own (Reacher 50, HalfCheetah 1000)
 
 preferences:          # the scripted teacher over pairs of D_tar trajectories
   seed: 0
@@ -58,3 +59,38 @@ preferences:          # the scripted teacher over pairs of D_tar trajectories
   temperature: 1.0
   flip_ratio: 0.0             # beta of Fig. 10
   equal_threshold: 0.0
+
+target_models:        # learned models of the planner (stage models@TASK-SEED); no rewards
+  dynamics_members: 5
+  dynamics_hidden: 200        # laptop scale; the authors' 5 x 250 (10,000 steps) is the paper profile's
+  dynamics_layers: 3
+  dynamics_iterations: 5000
+  bc_iterations: 5000
+  bc_top_fraction: 0.2        # BC clones the best 20% of D_tar by the preference-fitted ranking
+  batch_size: 128
+
+decoder:              # the state decoder, L_pref + beta_dcc L_dcc + beta_rec L_rec (Eq. 5)
+  iterations: 500
+  batch_pairs: 32
+  lr: 0.001
+  gamma: 0.99
+  beta_dcc: 0.1
+  beta_rec: 0.3
+  dcc_form: simulator         # or model: a learned source dynamics model (differentiable)
+  dcc_transitions: 3200       # = 64 trajectories x 50 steps on Reacher: every decoded transition
+  checkpoint_every: 50
+
+mpc:                  # the cross-domain planner (Fig. 3)
+  horizon: 20
+  samples: 50
+  noise_std: 0.05             # chosen on validation episodes (scripts/sweep_planner_noise.py; README)
+  noise_on: all
+  iterations: 3               # CEM / MPPI
+  elites: 5
+  init_std: 0.05              # CEM / MPPI sampling std, chosen like noise_std: wider search exploits the model
+  temperature: 1.0
+
+evaluation:           # true target return on fresh initial states (never the data's)
+  episodes: 20
+  validation_episodes: 5
+  planners: [random_shooting, cem, mppi]

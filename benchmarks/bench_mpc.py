@@ -7,10 +7,14 @@ Reacher-3joints sizes (target state 13, action 3; source state 10, source action
 - the BC policy (MLP 64-128-64-32 GELU, tanh) rolled through the learned dynamics (the nominal
   sequence, or for the paper's planner the m noisy closed-loop candidates);
 - the cross-domain score: the m candidates through the dynamics (an ensemble of 5 MLPs, each
-  `--layers` hidden layers of 250, ReLU, predicting state deltas; each candidate is propagated by
+  `--layers` hidden layers of `--hidden` (default 5 x 250), ReLU, predicting state deltas; each candidate is propagated by
   one member, members batched in one bmm), decoded by a 1-layer LSTM(128) + MLP 128-64-10, and
   scored by the torch Reacher source reward with zero source actions (cdpc.mpc.cross_domain_score).
 The models are the project's own (cdpc.models) with random weights: only the time matters. Median wall time of --repeats steps after warm-up.
+Rows marked "agent" time the agent the pipeline runs, `cdpc.mpc.CrossDomainMPC.plan`, on its
+fast path (`cdpc.imagination.Imagination`: weights read out once, normalisers folded, one
+LSTM call), with the planners of `cdpc.mpc.make_planner` (random shooting: noise on every
+action). `--hidden 200 --layers 3` gives the default profile's dynamics model.
 Targets (issue 5): <= 5 ms at m = 50, <= 20 ms at m = 1000 (the authors' code: 237 ms at m = 50).
 A second table times the planners alone on a toy score (-|actions|², no models): the
 planners' own overhead, separated from the cost of the models they call.
@@ -34,8 +38,8 @@ D_TAR, A_TAR, D_SRC, A_SRC, HORIZON, MEMBERS = 13, 3, 10, 2, 20, 5
 class SpreadDynamics:
     """The project's EnsembleDynamics as the planners use it: candidate i by member i mod M."""
 
-    def __init__(self, layers: int):
-        self.model = EnsembleDynamics(D_TAR, A_TAR, members=MEMBERS, hidden=250, layers=layers).eval()
+    def __init__(self, layers: int, hidden: int):
+        self.model = EnsembleDynamics(D_TAR, A_TAR, members=MEMBERS, hidden=hidden, layers=layers).eval()
 
     def step(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         return self.model.predict(states, actions, member="spread")
@@ -86,17 +90,18 @@ def main() -> None:
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--samples", type=int, nargs="+", default=[50, 1000])
     parser.add_argument("--iterations", type=int, default=3, help="CEM/MPPI iterations (m samples each)")
-    parser.add_argument("--layers", type=int, default=5, help="hidden layers of 250 per dynamics member")
+    parser.add_argument("--layers", type=int, default=5, help="hidden layers per dynamics member")
+    parser.add_argument("--hidden", type=int, default=250, help="width of the dynamics members' layers")
     args = parser.parse_args()
 
     torch.manual_seed(0)
-    dynamics = SpreadDynamics(args.layers)
+    dynamics = SpreadDynamics(args.layers, args.hidden)
     decoder, policy = StateDecoder(D_TAR, D_SRC).eval(), BCPolicy(D_TAR, A_TAR).eval()
     state = torch.randn(D_TAR)
     names = ["random shooting (closed-loop BC, paper)", "random shooting (open-loop)",
              f"CEM ({args.iterations} iterations)", f"MPPI ({args.iterations} iterations)"]
 
-    print(f"dynamics: {MEMBERS} members x {args.layers} hidden layers of 250; h = {HORIZON}; "
+    print(f"dynamics: {MEMBERS} members x {args.layers} hidden layers of {args.hidden}; h = {HORIZON}; "
           f"median of {args.repeats} control steps (ms)\n")
     print("| planner | m | " + " | ".join(f"{t} thread{'s' * (t > 1)}" for t in args.threads) + " |")
     print("|---|---|" + "---|" * len(args.threads))
@@ -111,6 +116,17 @@ def main() -> None:
                                    args.repeats)
                 cells.append(f"{ms:.1f}")
             print(f"| {name} | {samples} | " + " | ".join(cells) + " |", flush=True)
+    for planner_name in mpc.PLANNERS:
+        for samples in args.samples:
+            cells = []
+            for threads in args.threads:
+                torch.set_num_threads(threads)
+                planner = mpc.make_planner(planner_name, horizon=HORIZON, samples=samples, action_low=-1.0,
+                                           action_high=1.0, seed=0, iterations=args.iterations)
+                agent = mpc.CrossDomainMPC(planner, policy, dynamics.model, decoder, reacher_reward, A_SRC,
+                                           noise_std=0.1, noise_on="all")
+                cells.append(f"{median_ms(lambda: agent.plan(state), args.repeats):.1f}")
+            print(f"| agent: {planner_name} | {samples} | " + " | ".join(cells) + " |", flush=True)
 
     print(f"\nplanners alone, toy score -|actions|^2 (ms)\n")
     print("| planner | m | " + " | ".join(f"{t} thread{'s' * (t > 1)}" for t in args.threads) + " |")

@@ -24,7 +24,7 @@ from typing import Any, Callable
 
 import yaml
 
-from cdpc.envs.pairs import PAIR_ENV_IDS, PAIR_NAMES, env_key
+from cdpc.envs.pairs import PAIR_ENV_IDS, PAIR_NAMES, ROBOSUITE_PAIR_NAMES, env_key
 
 PROFILES_DIR = "profiles"
 
@@ -59,6 +59,10 @@ def probability() -> Rule:
     return Rule((int, float), "a probability in [0, 1]", lambda v: 0.0 <= v <= 1.0)
 
 
+def share() -> Rule:
+    return Rule((int, float), "a share in (0, 1]", lambda v: 0.0 < v <= 1.0)
+
+
 def one_of(*choices: str) -> Rule:
     return Rule((str,), f"one of {', '.join(choices)}", lambda v: v in choices)
 
@@ -69,6 +73,12 @@ def names_from(choices: tuple[str, ...]) -> Rule:
         f"a non-empty list of distinct names from: {', '.join(choices)}",
         lambda v: bool(v) and len(set(v)) == len(v) and all(name in choices for name in v),
     )
+
+
+def distinct_ints(minimum: int = 0) -> Rule:
+    return Rule((list,), f"a non-empty list of distinct integers >= {minimum}",
+                lambda v: bool(v) and len(set(v)) == len(v)
+                and all(isinstance(x, int) and not isinstance(x, bool) and x >= minimum for x in v))
 
 
 def positive_ints() -> Rule:
@@ -116,10 +126,11 @@ class GridworldParams:
 
 @dataclass(frozen=True)
 class StudyParams:
-    """Which domain pairs and how many seeds the MuJoCo/robosuite stages run."""
+    """Which domain pairs and which learning seeds the MuJoCo/robosuite CDPC stages run."""
 
     tasks: list = param(names_from(PAIR_NAMES), "domain pairs (cdpc.envs.pair names)")
-    seeds: int = param(integer(1), "independent seeds of every learning stage")
+    seeds: list = param(distinct_ints(0), "learning seeds of the models, decoder and planner stages "
+                                          "(experts and data have their own seeds)")
 
 
 ROLES = ("source", "target")
@@ -164,6 +175,8 @@ class DataParams:
     expert_ratio: float = param(probability(), "share of target-expert trajectories in D_tar (alpha)")
     source_transitions: int = param(integer(1), "transitions of source-domain data")
     source_expert_ratio: float = param(probability(), "share of source-expert trajectories")
+    max_episode_steps: int = param(integer(0), "cap on an episode's steps in the datasets and in evaluation "
+                                                   "(0: the env's own)")
 
 
 @dataclass(frozen=True)
@@ -180,6 +193,62 @@ class PreferenceParams:
     equal_threshold: float = param(real(0.0), "return gap at or below which a pair is labelled equal")
 
 
+PLANNERS = ("random_shooting", "cem", "mppi")
+DCC_FORMS = ("simulator", "model")
+
+
+@dataclass(frozen=True)
+class TargetModelParams:
+    """The learned target models the planner uses, and the learned source model (stage models@)."""
+
+    dynamics_members: int = param(integer(1), "ensemble members of the target dynamics model")
+    dynamics_hidden: int = param(integer(1), "width of each hidden layer (authors: 250)")
+    dynamics_layers: int = param(integer(1), "hidden layers of each member (authors: 5)")
+    dynamics_iterations: int = param(integer(1), "minibatch steps of the dynamics models (target and source)")
+    bc_iterations: int = param(integer(1), "minibatch steps of the BC policy")
+    bc_top_fraction: float = param(share(), "share of D_tar episodes BC clones, best first by "
+                                                           "the preference-fitted ranking (1: all)")
+    batch_size: int = param(integer(1), "minibatch size of every model here (authors: 128)")
+
+
+@dataclass(frozen=True)
+class DecoderParams:
+    """Training of the state decoder by Eq. 5 (stage decoder@TASK-SEED-VARIANT)."""
+
+    iterations: int = param(integer(1), "Adam steps (authors: 500)")
+    batch_pairs: int = param(integer(1), "labelled pairs per step (authors: 32)")
+    lr: float = param(real(0.0, strict=True), "Adam learning rate of decoder and encoder (authors: 1e-3)")
+    gamma: float = param(probability(), "discount of the source return in L_pref (authors: 0.99)")
+    beta_dcc: float = param(real(0.0), "beta_1, the weight of L_dcc (authors: 0.1)")
+    beta_rec: float = param(real(0.0), "beta_2, the weight of L_rec (authors: 0.3)")
+    dcc_form: str = param(one_of(*DCC_FORMS), "L_dcc through the true source simulator or a learned model")
+    dcc_transitions: int = param(integer(1), "decoded transitions per step in L_dcc (subsampled from the batch)")
+    checkpoint_every: int = param(integer(1), "steps between decoder checkpoints (the curve of Fig. 6)")
+
+
+@dataclass(frozen=True)
+class MPCParams:
+    """The cross-domain planner (Fig. 3, Alg. 2) and its refinements."""
+
+    horizon: int = param(integer(1), "h, steps of each imagined trajectory (authors: 20)")
+    samples: int = param(integer(1), "m, candidate sequences a step (authors: 50)")
+    noise_std: float = param(real(0.0), "std of the Gaussian noise on the BC actions (authors: 0.01)")
+    noise_on: str = param(one_of("first", "all"), "noise on the first action only (authors) or on all")
+    iterations: int = param(integer(1), "CEM / MPPI iterations a step")
+    elites: int = param(integer(1), "CEM elites")
+    init_std: float = param(real(0.0, strict=True), "CEM initial std, MPPI noise std (actions in [-1, 1])")
+    temperature: float = param(real(0.0, strict=True), "MPPI temperature on the source-return scores")
+
+
+@dataclass(frozen=True)
+class EvaluationParams:
+    """How methods are measured: true target return on fresh initial states."""
+
+    episodes: int = param(integer(1), "evaluation episodes per method and seed (fresh initial states)")
+    validation_episodes: int = param(integer(1), "episodes per decoder checkpoint (the curve; other seeds)")
+    planners: list = param(names_from(PLANNERS), "planners compared with the final CDPC decoder")
+
+
 @dataclass(frozen=True)
 class Params:
     gridworld: GridworldParams
@@ -187,6 +256,10 @@ class Params:
     experts: ExpertParams
     data: DataParams
     preferences: PreferenceParams
+    target_models: TargetModelParams
+    decoder: DecoderParams
+    mpc: MPCParams
+    evaluation: EvaluationParams
 
 
 SECTIONS: dict[str, type] = {
@@ -195,6 +268,10 @@ SECTIONS: dict[str, type] = {
     "experts": ExpertParams,
     "data": DataParams,
     "preferences": PreferenceParams,
+    "target_models": TargetModelParams,
+    "decoder": DecoderParams,
+    "mpc": MPCParams,
+    "evaluation": EvaluationParams,
 }
 
 
@@ -272,6 +349,15 @@ def _check_consistency(params: Params, source: str) -> None:
                     f"{source}: study.tasks includes {task!r}, whose {role} env {key} has no entry in "
                     f"experts.{role}_steps (add `{key}: <SAC steps>`)"
                 )
+    if params.decoder.dcc_form == "simulator":
+        no_simulator = [task for task in params.study.tasks if task in ROBOSUITE_PAIR_NAMES]
+        if no_simulator:
+            raise ParamsError(
+                f"{source}: decoder.dcc_form = 'simulator' is not allowed with study.tasks {no_simulator}: a "
+                "robosuite source cannot be set to a decoded observation; use dcc_form: model")
+    if params.mpc.elites > params.mpc.samples:
+        raise ParamsError(f"{source}: mpc.elites = {params.mpc.elites} is not allowed: expected at most "
+                          f"mpc.samples = {params.mpc.samples}")
 
 
 def parse(raw: Any, source: str = "params.yaml") -> Params:

@@ -173,22 +173,42 @@ def expert_policy(
     generator = torch.Generator(device=policy.device).manual_seed(int(seed))
 
     def act_seeded(obs: np.ndarray) -> np.ndarray:
-        with torch.no_grad():
-            obs_tensor, vectorized = policy.obs_to_tensor(obs)
-            mean, log_std, _ = policy.actor.get_action_dist_params(obs_tensor)
-            noise = torch.randn(mean.shape, generator=generator, device=mean.device, dtype=mean.dtype)
-            squashed = torch.tanh(mean + log_std.exp() * noise)  # in [-1, 1], like SB3's SAC
-        action = policy.unscale_action(squashed.cpu().numpy())
+        obs_tensor, vectorized = policy.obs_to_tensor(obs)
+        action = policy_actions(model, obs_tensor, deterministic=False, generator=generator).cpu().numpy()
         return action if vectorized else action[0]
 
     return act_seeded
 
 
-def _episode_returns(policy: Callable[[np.ndarray], np.ndarray], env, episodes: int, seed: int) -> np.ndarray:
+@torch.no_grad()
+def policy_actions(model: SAC, observations: torch.Tensor, *, deterministic: bool,
+                   generator: torch.Generator | None = None) -> torch.Tensor:
+    """The expert's actions for a batch of observations [B, d], in env units, as a torch tensor.
+
+    For losses that query pi_src at decoded states (L_dcc): no numpy round trip. Stochastic
+    actions sample SAC's squashed Gaussian with `generator` (on the policy's device).
+    """
+    policy = model.policy
+    observations = observations.to(policy.device, torch.float32)
+    mean, log_std, _ = policy.actor.get_action_dist_params(observations)
+    if deterministic:
+        squashed = torch.tanh(mean)
+    else:
+        noise = torch.randn(mean.shape, generator=generator, device=mean.device, dtype=mean.dtype)
+        squashed = torch.tanh(mean + log_std.exp() * noise)  # in [-1, 1], like SB3's SAC
+    low = torch.as_tensor(model.action_space.low, dtype=squashed.dtype, device=squashed.device)
+    high = torch.as_tensor(model.action_space.high, dtype=squashed.dtype, device=squashed.device)
+    return low + 0.5 * (squashed + 1.0) * (high - low)  # SB3's unscale_action
+
+
+def _episode_returns(policy: Callable[[np.ndarray], np.ndarray], env, episodes: int, seed: int,
+                     progress: str | None = None) -> np.ndarray:
     """Undiscounted returns of `episodes` episodes in `env`, episode i reset with seed + i."""
     returns = np.zeros(episodes, dtype=np.float64)
-    for i in range(episodes):
+    for i in tqdm(range(episodes), desc=progress, disable=progress is None, leave=False):
         obs, _ = env.reset(seed=seed + i)
+        if hasattr(policy, "reset"):  # a stateful agent (the MPC planner) starts each episode afresh
+            policy.reset(seed + i)
         done = False
         while not done:
             obs, reward, terminated, truncated, _ = env.step(policy(obs))
@@ -198,17 +218,20 @@ def _episode_returns(policy: Callable[[np.ndarray], np.ndarray], env, episodes: 
 
 
 def evaluate_returns(
-    policy: Callable[[np.ndarray], np.ndarray], env_id: str, episodes: int, seed: int
+    policy: Callable[[np.ndarray], np.ndarray], env_id: str, episodes: int, seed: int, *,
+    env_kwargs: dict | None = None, progress: str | None = None,
 ) -> np.ndarray:
     """Undiscounted true returns of `policy` in a fresh `env_id`, episode i reset with seed + i.
 
+    A policy with a `reset(seed)` method is reset before each episode. env_kwargs go to
+    gym.make (e.g. max_episode_steps); progress: a bar's label (None: no bar).
     Evaluation may read the true reward: it measures, it does not learn (reward firewall).
     """
     if episodes <= 0:
         raise ValueError(f"episodes must be positive, got {episodes}")
-    env = make_env(env_id)
+    env = make_env(env_id, **(env_kwargs or {}))
     try:
-        return _episode_returns(policy, env, episodes, seed)
+        return _episode_returns(policy, env, episodes, seed, progress)
     finally:
         env.close()
 

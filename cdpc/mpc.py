@@ -29,6 +29,7 @@ from __future__ import annotations
 
 from typing import Callable, Sequence
 
+import numpy as np
 import torch
 
 ScoreFn = Callable[[torch.Tensor], torch.Tensor]
@@ -228,13 +229,6 @@ def closed_loop_proposal(
     if state.ndim != 1:
         raise ValueError(f"state must have shape [state_dim], got {tuple(state.shape)}")
     state = state.detach()
-
-    def roll_with_step(start: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        states = [start.expand(actions.shape[0], -1)]
-        for t in range(actions.shape[1]):
-            states.append(step(states[-1], actions[:, t]))
-        return torch.stack(states, dim=1)
-
     def sample_sequences(n: int) -> torch.Tensor:
         states = [state.expand(n, -1)]
         actions = []
@@ -258,7 +252,7 @@ def closed_loop_proposal(
         return sample_sequences.fallback(start, actions)
 
     sample_sequences.last = None
-    sample_sequences.fallback = roll_with_step
+    sample_sequences.fallback = rollout_with(step)
     sample_sequences.rollout = rollout
     return sample_sequences
 
@@ -386,3 +380,101 @@ def cross_domain_score(
             return (rewards * discounts).sum(-1)
 
     return score
+
+
+# ------------------------------------------------------------------ the agent
+
+
+def rollout_with(step: Callable[[torch.Tensor, torch.Tensor], torch.Tensor]):
+    """rollout(state [d], actions [N, h, a]) -> states [N, h+1, d] by repeated `step` (open loop)."""
+
+    def rollout(state: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        states = [state.expand(actions.shape[0], -1)]
+        for t in range(actions.shape[1]):
+            states.append(step(states[-1], actions[:, t]))
+        return torch.stack(states, dim=1)
+
+    return rollout
+
+
+class CrossDomainMPC:
+    """The agent of Fig. 3 / Alg. 2: plan in the target with learned models, score in the source.
+
+    At each observation s_t: the BC policy proposes, the learned target dynamics imagine
+    (candidate i through member i mod M), the decoder maps the imagined target trajectories
+    to source states, and `planner` keeps the first action of the best-scored sequence
+    (source return of the decoded trajectory, as `cross_domain_score` defines it).
+
+    With `RandomShooting`, the candidates are the paper's closed-loop ones: BC through the
+    dynamics with Gaussian noise (`noise_std`, on the first or on all actions). CEM and MPPI
+    search open-loop action sequences around the noise-free BC sequence instead.
+    The imagination runs on `cdpc.imagination.Imagination`'s fast path (the same numbers as
+    `closed_loop_proposal` + `cross_domain_score`, a test checks it); it copies the models'
+    weights, so build a new agent after changing them.
+    Call as agent(obs) -> action (numpy); `reset(seed)` before each episode.
+    """
+
+    def __init__(self, planner: Planner, bc, dynamics, decoder, source_reward: Callable, source_action_dim: int,
+                 *, noise_std: float = 0.01, noise_on: str = "first", gamma: float = 1.0):
+        from cdpc.imagination import Imagination
+
+        if noise_on not in ("first", "all"):
+            raise ValueError(f"noise_on must be 'first' or 'all', got {noise_on!r}")
+        if noise_std < 0:
+            raise ValueError(f"noise_std must be >= 0, got {noise_std}")
+        self.planner = planner
+        self.noise_std, self.noise_on = float(noise_std), noise_on
+        self.device = dynamics.device
+        self.action_dim = bc.action_dim
+        self.imagination = Imagination(bc.eval(), dynamics.eval(), decoder.eval(), source_reward, source_action_dim,
+                                       planner.horizon, gamma, planner.action_low, planner.action_high)
+
+    def reset(self, seed: int | None = None) -> None:
+        self.planner.reset(seed)
+
+    @torch.no_grad()
+    def plan(self, state: torch.Tensor) -> torch.Tensor:
+        """The action [a] to take at target state [d] (a torch tensor on the models' device)."""
+        imagination, horizon = self.imagination, self.planner.horizon
+        if not isinstance(self.planner, RandomShooting):
+            return self.planner.plan(imagination.nominal(state), lambda actions: imagination.score(state, actions))
+
+        generator = self.planner._generator(state.device)
+        sampled: dict[str, torch.Tensor] = {}
+
+        def sample_sequences(n: int) -> torch.Tensor:
+            noise = self.noise_std * torch.randn((n, horizon, self.action_dim), generator=generator,
+                                                 device=state.device)
+            if self.noise_on == "first":
+                noise[:, 1:] = 0.0
+            sampled["actions"], _, sampled["scores"] = imagination.closed_loop(state, noise)
+            return sampled["actions"]
+
+        def score(actions: torch.Tensor) -> torch.Tensor:
+            # sampling already scored exactly these (clamped) candidates: reuse, don't re-imagine
+            if torch.equal(actions, sampled["actions"]):
+                return sampled["scores"]
+            return imagination.score(state, actions)
+
+        return self.planner.plan(None, score, sample_sequences=sample_sequences)
+
+    def __call__(self, observation) -> np.ndarray:
+        state = torch.as_tensor(np.asarray(observation, dtype=np.float32), device=self.device)
+        return self.plan(state).cpu().numpy()
+
+
+PLANNERS = ("random_shooting", "cem", "mppi")
+
+
+def make_planner(name: str, *, horizon: int, samples: int, action_low: Bound, action_high: Bound, seed: int,
+                 iterations: int = 3, elites: int = 5, init_std: float = 0.3, temperature: float = 1.0) -> Planner:
+    """A planner by name (params `mpc`): random_shooting (the paper's), cem or mppi."""
+    if name == "random_shooting":
+        return RandomShooting(horizon, samples, action_low, action_high, seed=seed)
+    if name == "cem":
+        return CEM(horizon, samples, elites=elites, iterations=iterations, init_std=init_std,
+                   action_low=action_low, action_high=action_high, seed=seed)
+    if name == "mppi":
+        return MPPI(horizon, samples, temperature=temperature, noise_std=init_std, iterations=iterations,
+                    action_low=action_low, action_high=action_high, seed=seed)
+    raise ValueError(f"planner must be one of {', '.join(PLANNERS)}, got {name!r}")

@@ -196,3 +196,110 @@ def plot_return_histogram(episodes: pd.DataFrame, title: str) -> plt.Figure:
     ax.legend()
     fig.tight_layout()
     return fig
+
+
+def plot_model_losses(curves: pd.DataFrame, title: str) -> plt.Figure:
+    """Training loss per iteration of each model (log scale). curves: model, iteration, loss."""
+    fig, ax = plt.subplots(figsize=(5.2, 3.2))
+    for model, group in curves.groupby("model", sort=False):
+        smooth = group["loss"].rolling(50, min_periods=1).mean()
+        ax.plot(group["iteration"], smooth, label=model)
+    ax.set_yscale("log")
+    ax.set_xlabel("minibatch step")
+    ax.set_ylabel("training loss (normalised MSE, smoothed)")
+    ax.set_title(title)
+    ax.legend()
+    fig.tight_layout()
+    return fig
+
+
+def plot_decoder_training(log: pd.DataFrame, accuracy: pd.DataFrame, title: str) -> plt.Figure:
+    """The loss terms per step (left) and held-out preference accuracy per checkpoint (right).
+
+    log: iteration, pref, dcc, rec; accuracy: iteration, preference_accuracy.
+    """
+    fig, (left, right) = plt.subplots(1, 2, figsize=(8.4, 3.2))
+    for term, label in (("pref", "L_pref"), ("dcc", "L_dcc"), ("rec", "L_rec")):
+        left.plot(log["iteration"], log[term].rolling(20, min_periods=1).mean(), label=label)
+    left.set_yscale("log")
+    left.set_xlabel("decoder training iterations")
+    left.set_ylabel("loss (smoothed)")
+    left.legend()
+    right.plot(accuracy["iteration"], accuracy["preference_accuracy"], marker="o", ms=3, color=PALETTE["CDPC"])
+    right.axhline(0.5, color="#888888", ls=":", lw=1)
+    right.set_ylim(0, 1)
+    right.set_xlabel("decoder training iterations")
+    right.set_ylabel("held-out preference accuracy")
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+METHOD_LABELS = {
+    "cdpc": "CDPC", "cdpc_no_pref": "CDPC w/o L_pref", "untrained_decoder": "untrained decoder",
+    "cdpc_cem": "CDPC + CEM", "cdpc_mppi": "CDPC + MPPI", "bc": "BC", "expert": "target expert",
+    "random": "uniform random", "zero_action": "zero action",
+}
+METHOD_COLORS = {
+    "cdpc": PALETTE["CDPC"], "cdpc_no_pref": "#D55E00", "untrained_decoder": "#BBBBBB", "cdpc_cem": "#009E73",
+    "cdpc_mppi": "#CC79A7", "bc": PALETTE["BC"], "expert": PALETTE["expert"], "random": "#E69F00",
+    "zero_action": "#56B4E9",
+}
+
+
+def mean_and_interval(values: np.ndarray) -> tuple[float, float, float]:
+    """Mean and 95% t-interval over seeds (a point when there is one seed)."""
+    from scipy import stats
+
+    values = np.asarray(values, dtype=np.float64)
+    mean = float(values.mean())
+    if len(values) < 2:
+        return mean, mean, mean
+    half = float(stats.t.ppf(0.975, len(values) - 1) * values.std(ddof=1) / np.sqrt(len(values)))
+    return mean, mean - half, mean + half
+
+
+def plot_decoder_curve(curve: pd.DataFrame, reference: dict[str, float], title: str, value: str = "return_mean",
+                       ylabel: str = "average validation return", methods: list[str] | None = None) -> plt.Figure:
+    """Fig. 6 / 7: `value` against decoder training iterations, mean and 95% band over seeds.
+
+    curve: method, seed, iteration, `value`; reference: horizontal lines, e.g. {"expert": R}.
+    """
+    fig, ax = plt.subplots(figsize=(5.2, 3.4))
+    for method in methods or list(dict.fromkeys(curve["method"])):
+        group = curve[curve["method"] == method]
+        stats_ = [(it, *mean_and_interval(g[value])) for it, g in group.groupby("iteration")]
+        iterations, mean, low, high = (np.array(x) for x in zip(*stats_))
+        color = METHOD_COLORS.get(method)
+        ax.plot(iterations, mean, marker="o", ms=3, color=color, label=METHOD_LABELS.get(method, method))
+        ax.fill_between(iterations, low, high, color=color, alpha=0.2, lw=0)
+    styles = {"expert": ("#000000", "--"), "BC": (PALETTE["BC"], ":"), "chance": ("#888888", ":")}
+    for name, level in reference.items():
+        color, style = styles.get(name, ("#888888", "-."))
+        ax.axhline(level, color=color, ls=style, lw=1, label=name)
+    ax.set_xlabel("decoder training iterations")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(fontsize="small")
+    fig.tight_layout()
+    return fig
+
+
+def plot_method_bars(summary: pd.DataFrame, title: str, ylabel: str,
+                     reference: dict[str, float] | None = None) -> plt.Figure:
+    """One bar per method with its 95% interval. summary: method, mean, low, high."""
+    fig, ax = plt.subplots(figsize=(max(4.0, 0.9 * len(summary) + 1.5), 3.4))
+    x = np.arange(len(summary))
+    colors = [METHOD_COLORS.get(m, "#777777") for m in summary["method"]]
+    ax.bar(x, summary["mean"], color=colors, alpha=0.85)
+    ax.errorbar(x, summary["mean"], yerr=[summary["mean"] - summary["low"], summary["high"] - summary["mean"]],
+                fmt="none", ecolor="#222222", capsize=3, lw=1)
+    for name, level in (reference or {}).items():
+        ax.axhline(level, color="#444444", ls="--", lw=1, label=name)
+    if reference:
+        ax.legend(fontsize="small")
+    ax.set_xticks(x, [METHOD_LABELS.get(m, m) for m in summary["method"]], rotation=30, ha="right")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    fig.tight_layout()
+    return fig

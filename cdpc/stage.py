@@ -2,6 +2,7 @@
 
     python -m cdpc.stage gridworld
     python -m cdpc.stage expert_target Reacher-3joints-v0     # a foreach stage: one item
+    python -m cdpc.stage decoder reacher-3joints/0/cdpc       # a matrix stage: task/seed[/variant]
 
 This is the `cmd` of every notebook stage in dvc.yaml. It validates the whole of
 params.yaml before anything runs (a typo fails in a second, nothing is overwritten),
@@ -58,13 +59,13 @@ def _expert_parameters(role: str) -> Callable[[config.Params, str | None], dict]
 def _target_data_parameters(params: config.Params, env: str | None) -> dict:
     data = config.section_dict(params, "data")
     return {"env": env, "seed": data["seed"], "transitions": data["transitions"], "expert_ratio": data["expert_ratio"],
-            "preferences": config.section_dict(params, "preferences")}
+            "max_episode_steps": data["max_episode_steps"], "preferences": config.section_dict(params, "preferences")}
 
 
 def _source_data_parameters(params: config.Params, env: str | None) -> dict:
     data = config.section_dict(params, "data")
     return {"env": env, "seed": data["seed"], "transitions": data["source_transitions"],
-            "expert_ratio": data["source_expert_ratio"]}
+            "expert_ratio": data["source_expert_ratio"], "max_episode_steps": data["max_episode_steps"]}
 
 
 def _sources(params: config.Params) -> list[str]:
@@ -75,12 +76,53 @@ def _targets(params: config.Params) -> list[str]:
     return list(params.experts.target_steps)
 
 
+VARIANTS = ("cdpc", "no_pref")
+"""Decoders trained per task and seed: CDPC (Eq. 5), and the ablation without L_pref (Fig. 7)."""
+
+
+def _runs(params: config.Params) -> list[str]:
+    return [f"{task}/{seed}" for task in params.study.tasks for seed in params.study.seeds]
+
+
+def _decoder_runs(params: config.Params) -> list[str]:
+    return [f"{run}/{variant}" for run in _runs(params) for variant in VARIANTS]
+
+
+def _split_run(item: str) -> dict:
+    task, seed, *variant = item.split("/")
+    return {"task": task, "seed": int(seed), **({"variant": variant[0]} if variant else {})}
+
+
+def _models_parameters(params: config.Params, item: str | None) -> dict:
+    return {**_split_run(item), "target_models": config.section_dict(params, "target_models"),
+            "dcc_form": params.decoder.dcc_form}
+
+
+def _decoder_parameters(params: config.Params, item: str | None) -> dict:
+    return {**_split_run(item), "decoder": config.section_dict(params, "decoder")}
+
+
+def _evaluate_parameters(params: config.Params, item: str | None) -> dict:
+    return {**_split_run(item), "gamma": params.decoder.gamma, "mpc": config.section_dict(params, "mpc"),
+            "evaluation": config.section_dict(params, "evaluation"),
+            "max_episode_steps": params.data.max_episode_steps}
+
+
+def _figures_parameters(params: config.Params, task: str | None) -> dict:
+    return {"task": task, "seeds": list(params.study.seeds)}
+
+
 STAGES: dict[str, Stage] = {
     "gridworld": Stage("notebooks/gridworld.py", lambda params, _: config.section_dict(params, "gridworld")),
     "expert_source": Stage("notebooks/expert.py", _expert_parameters("source"), items=_sources),
     "expert_target": Stage("notebooks/expert.py", _expert_parameters("target"), items=_targets),
     "data_target": Stage("notebooks/target_data.py", _target_data_parameters, items=_targets),
     "data_source": Stage("notebooks/source_data.py", _source_data_parameters, items=_sources),
+    "models": Stage("notebooks/target_models.py", _models_parameters, items=_runs),
+    "decoder": Stage("notebooks/decoder.py", _decoder_parameters, items=_decoder_runs),
+    "evaluate": Stage("notebooks/evaluate.py", _evaluate_parameters, items=_runs),
+    "cdpc_figures": Stage("notebooks/cdpc_figures.py", _figures_parameters,
+                          items=lambda params: list(params.study.tasks)),
 }
 
 
@@ -144,7 +186,8 @@ def run(name: str, item: str | None = None, root: Path | None = None, profile: s
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m cdpc.stage", description="Run one notebook stage.")
     parser.add_argument("stage", help=f"one of: {', '.join(STAGES)}")
-    parser.add_argument("item", nargs="?", default=None, help="the item of a foreach stage (an env key)")
+    parser.add_argument("item", nargs="?", default=None,
+                        help="the item of a foreach stage (an env key, a task, or task/seed[/variant])")
     parser.add_argument("--profile", default=None, help="apply profiles/<name>.yaml on top of params.yaml")
     args = parser.parse_args(argv)
     try:

@@ -26,6 +26,7 @@ env = "Reacher-obsreward-v0"
 seed = 0
 transitions = 20000
 expert_ratio = 0.5
+max_episode_steps = 0
 
 # %%
 import pandas as pd
@@ -35,7 +36,7 @@ from cdpc import config, data as datasets, experts, plots
 from cdpc.io import write_json
 from cdpc.paths import project_root
 
-config.validate_section("data", {"seed": seed, "source_transitions": transitions,
+config.validate_section("data", {"seed": seed, "source_transitions": transitions, "max_episode_steps": max_episode_steps,
                                  "source_expert_ratio": expert_ratio}, partial=True)
 env_id = config.source_env_id(env)
 root = project_root()
@@ -45,8 +46,12 @@ plots.apply_style()
 # %%
 expert = experts.load_expert(root / "data" / "experts" / env / "expert.zip")
 policy = experts.expert_policy(expert, deterministic=False, seed=seed)
-episodes = datasets.collect_episodes(env_id, policy, transitions=transitions, expert_ratio=expert_ratio, seed=seed)
-metadata = {"domain": "source", "params": {"transitions": transitions, "expert_ratio": expert_ratio, "seed": seed}}
+# max_episode_steps > 0 shortens episodes (a smoke-scale shortcut for 1000-step envs)
+env_kwargs = {"max_episode_steps": max_episode_steps} if max_episode_steps else None
+episodes = datasets.collect_episodes(env_id, policy, transitions=transitions, expert_ratio=expert_ratio, seed=seed,
+                                     env_kwargs=env_kwargs)
+metadata = {"domain": "source", "params": {"transitions": transitions, "expert_ratio": expert_ratio, "seed": seed,
+                                                **({"max_episode_steps": max_episode_steps} if max_episode_steps else {})}}
 datasets.write_dataset(out / "episodes", episodes, env_id=env_id, metadata=metadata)
 source_data = datasets.load_source_dataset(out / "episodes", expected_metadata=metadata)
 by_behaviour = pd.DataFrame({"return": source_data.returns, "behaviour": source_data.behaviour})

@@ -33,6 +33,7 @@ env = "Reacher-3joints-v0"
 seed = 0
 transitions = 50000
 expert_ratio = 0.2
+max_episode_steps = 0
 preferences = {"seed": 0, "n_pairs": 2000, "n_heldout_pairs": 500, "heldout_fraction": 0.2, "teacher": "deterministic",
                "temperature": 1.0, "flip_ratio": 0.0, "equal_threshold": 0.0}
 
@@ -45,7 +46,8 @@ from cdpc import config, data as datasets, experts, plots
 from cdpc.io import write_json
 from cdpc.paths import project_root
 
-config.validate_section("data", {"seed": seed, "transitions": transitions, "expert_ratio": expert_ratio}, partial=True)
+config.validate_section("data", {"seed": seed, "transitions": transitions, "expert_ratio": expert_ratio,
+                                 "max_episode_steps": max_episode_steps}, partial=True)
 config.validate_section("preferences", preferences)
 env_id = config.target_env_id(env)
 root = project_root()
@@ -61,8 +63,12 @@ plots.apply_style()
 # %%
 expert = experts.load_expert(root / "data" / "experts" / env / "expert.zip")
 policy = experts.expert_policy(expert, deterministic=False, seed=seed)
-episodes = datasets.collect_episodes(env_id, policy, transitions=transitions, expert_ratio=expert_ratio, seed=seed)
-metadata = {"domain": "target", "params": {"transitions": transitions, "expert_ratio": expert_ratio, "seed": seed}}
+# max_episode_steps > 0 shortens episodes (a smoke-scale shortcut for 1000-step envs)
+env_kwargs = {"max_episode_steps": max_episode_steps} if max_episode_steps else None
+episodes = datasets.collect_episodes(env_id, policy, transitions=transitions, expert_ratio=expert_ratio, seed=seed,
+                                     env_kwargs=env_kwargs)
+metadata = {"domain": "target", "params": {"transitions": transitions, "expert_ratio": expert_ratio, "seed": seed,
+                                                **({"max_episode_steps": max_episode_steps} if max_episode_steps else {})}}
 datasets.write_dataset(out / "episodes", episodes, env_id=env_id, metadata=metadata)
 share = datasets.expert_share(episodes)
 print(f"{len(episodes)} episodes, {sum(e.length for e in episodes)} transitions; expert share {share}")

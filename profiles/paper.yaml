@@ -6,7 +6,7 @@ study:
   tasks: [reacher-3joints, reacher-4joints, reacher-5joints, reacher-6joints,
           halfcheetah-3legs, walker-head, halfcheetah-stand,
           panda-iiwa-lift, panda-iiwa-door, panda-iiwa-nutassemblyround, panda-stack-pickplace]
-  seeds: 5
+  seeds: [0, 1, 2, 3, 4]
 experts:
   sac:
     buffer_size: 1000000
@@ -36,3 +36,14 @@ data:
 preferences:
   n_pairs: 10000
   n_heldout_pairs: 1000
+target_models:              # the authors' models: 5 x 250 ReLU members, 10,000 steps
+  dynamics_hidden: 250
+  dynamics_layers: 5
+  dynamics_iterations: 10000
+  bc_iterations: 10000
+decoder:
+  dcc_transitions: 4096     # HalfCheetah episodes are 1000 steps: a subsample of each batch
+  dcc_form: model           # robosuite's source cannot be set to a decoded observation: one form for all
+evaluation:
+  episodes: 50
+  validation_episodes: 10

@@ -4,7 +4,7 @@ gridworld:
   steps: 2000
 study:
   tasks: [reacher-3joints]
-  seeds: 1
+  seeds: [0]
 experts:
   eval_every: 150
   eval_episodes: 2
@@ -20,3 +20,23 @@ data:
 preferences:
   n_pairs: 100
   n_heldout_pairs: 20
+target_models:
+  dynamics_members: 2
+  dynamics_hidden: 32
+  dynamics_layers: 2
+  dynamics_iterations: 50
+  bc_iterations: 50
+  batch_size: 32
+decoder:
+  iterations: 4
+  batch_pairs: 4
+  dcc_transitions: 64
+  checkpoint_every: 2
+mpc:
+  horizon: 5
+  samples: 8
+  elites: 2
+  iterations: 2
+evaluation:
+  episodes: 2
+  validation_episodes: 1

@@ -33,7 +33,7 @@ def test_every_profile_is_valid(profile):
 
 def test_paper_profile_is_the_papers_scale():
     params = config.load(ROOT / "params.yaml", profile="paper")
-    assert params.study.seeds == 5
+    assert params.study.seeds == [0, 1, 2, 3, 4]
     assert params.data.transitions == 500_000
     assert set(params.study.tasks) == set(PAIR_NAMES)
 
@@ -207,3 +207,47 @@ def test_profile_overrides_reproduce_the_merged_params():
 def test_profiles_replace_env_mappings_whole():
     smoke = config.load(ROOT / "params.yaml", profile="smoke")
     assert list(smoke.experts.target_steps) == ["Reacher-3joints-v0"]
+
+
+@pytest.mark.parametrize("section, key, value, expected", [
+    ("study", "seeds", [0, 0], "distinct integers"),
+    ("study", "seeds", 3, "list of distinct integers"),
+    ("decoder", "dcc_form", "gan", "one of simulator, model"),
+    ("decoder", "gamma", 1.2, "[0, 1]"),
+    ("mpc", "noise_on", "last", "one of first, all"),
+    ("evaluation", "planners", ["cem", "ilqr"], "random_shooting"),
+    ("target_models", "bc_top_fraction", 0.0, "(0, 1]"),
+])
+def test_cdpc_params(raw, section, key, value, expected):
+    raw[section][key] = value
+    message = _error(raw)
+    assert f"{section}.{key}" in message and expected in message
+
+
+def test_more_elites_than_samples_is_refused(raw):
+    raw["mpc"]["elites"] = raw["mpc"]["samples"] + 1
+    assert "mpc.elites" in _error(raw)
+
+
+def test_choices_match_the_library():
+    from cdpc import decoder_training, mpc
+
+    assert config.PLANNERS == mpc.PLANNERS
+    assert config.DCC_FORMS == decoder_training.DCC_FORMS
+
+
+def test_cdpc_stage_items_are_tasks_seeds_and_variants():
+    params = config.load(ROOT / "params.yaml")
+    assert stage.STAGES["evaluate"].items(params) == [f"reacher-3joints/{s}" for s in params.study.seeds]
+    assert "reacher-3joints/0/no_pref" in stage.STAGES["decoder"].items(params)
+    assert stage.STAGES["decoder"].parameters(params, "reacher-3joints/2/no_pref")["seed"] == 2
+
+
+def test_robosuite_tasks_need_the_learned_dcc_form(raw):
+    raw["study"]["tasks"] = ["panda-iiwa-lift"]
+    raw["experts"]["source_steps"]["Panda-Lift-v0"] = 10
+    raw["experts"]["target_steps"]["IIWA-Lift-v0"] = 10
+    message = _error(raw)
+    assert "decoder.dcc_form" in message and "use dcc_form: model" in message
+    raw["decoder"]["dcc_form"] = "model"
+    config.parse(raw)

@@ -253,3 +253,45 @@ def test_closed_loop_proposal_rollout_reuses_the_sampled_states():
     other = proposal.rollout(state, actions + 1.0)  # different actions: rolled again
     assert len(calls) == sampled_steps + 3
     assert torch.allclose(other[:, 1:, 0], 1.0 + (actions[..., 0] + 1.0).cumsum(1))
+
+
+def _agent(planner_name: str, seed: int = 0):
+    from cdpc.envs.source_rewards import reacher_reward
+    from cdpc.models import BCPolicy, EnsembleDynamics, StateDecoder
+
+    torch.manual_seed(0)
+    low, high = -torch.ones(3), torch.ones(3)
+    planner = mpc.make_planner(planner_name, horizon=5, samples=16, action_low=low, action_high=high, seed=seed,
+                               iterations=2, elites=4)
+    return mpc.CrossDomainMPC(planner, BCPolicy(13, 3), EnsembleDynamics(13, 3, members=3, hidden=16, layers=2),
+                              StateDecoder(13, 10, hidden=16), reacher_reward, 2, noise_std=0.3, noise_on="all")
+
+
+@pytest.mark.parametrize("name", mpc.PLANNERS)
+def test_the_agent_acts_within_bounds_and_reproducibly(name):
+    import numpy as np
+
+    obs = np.linspace(-1, 1, 13).astype(np.float32)
+    agent = _agent(name)
+    agent.reset(5)
+    first = [agent(obs) for _ in range(3)]
+    assert all(a.shape == (3,) and (np.abs(a) <= 1).all() for a in first)
+    agent.reset(5)
+    assert np.array_equal(first, [agent(obs) for _ in range(3)])
+
+
+def test_the_paper_agent_executes_the_first_action_of_its_best_candidate():
+    agent = _agent("random_shooting")
+    agent.reset(1)
+    action = agent.plan(torch.linspace(-1, 1, 13))
+    planner = agent.planner
+    best = planner.last_candidates[planner.last_scores.argmax()]
+    assert torch.equal(action, best[0])
+    assert planner.last_candidates.shape == (16, 5, 3)
+    assert planner.last_candidates.std(0).min() > 0  # noise on every action: the candidates differ
+
+
+def test_make_planner_names():
+    assert set(mpc.PLANNERS) == {"random_shooting", "cem", "mppi"}
+    with pytest.raises(ValueError, match="planner must be one of"):
+        mpc.make_planner("ilqr", horizon=2, samples=2, action_low=-1, action_high=1, seed=0)

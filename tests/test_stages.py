@@ -21,6 +21,12 @@ METRIC_TYPES = {
 }
 
 
+CORE_STAGES = ("gridworld", "expert_source@Reacher-obsreward-v0", "expert_target@Reacher-3joints-v0",
+               "data_target@Reacher-3joints-v0", "data_source@Reacher-obsreward-v0")
+CDPC_STAGES = ("models@reacher-3joints-0", "decoder@reacher-3joints-0-cdpc", "decoder@reacher-3joints-0-no_pref",
+               "evaluate@reacher-3joints-0", "cdpc_figures@reacher-3joints")
+
+
 def _parameters_cell(notebook: str) -> dict:
     nb = jupytext.read(ROOT / notebook)
     cells = [c for c in nb.cells if "parameters" in c.metadata.get("tags", [])]
@@ -30,19 +36,31 @@ def _parameters_cell(notebook: str) -> dict:
     return values
 
 
+def _default_item(cell: dict) -> str | None:
+    """The stage item a parameters cell stands for: an env, a task, or task/seed[/variant]."""
+    if "env" in cell:
+        return cell["env"]
+    if "variant" in cell:
+        return f"{cell['task']}/{cell['seed']}/{cell['variant']}"
+    if isinstance(cell.get("seed"), int) and "task" in cell:
+        return f"{cell['task']}/{cell['seed']}"
+    return cell.get("task")
+
+
 @pytest.mark.parametrize("notebook", sorted({spec.notebook for spec in stage.STAGES.values()}))
 def test_notebook_defaults_match_params_yaml(notebook):
     """The parameters cell (what JupyterLab runs) holds the default profile's values."""
     cell = _parameters_cell(notebook)
     params = config.load(ROOT / "params.yaml")
+    item = _default_item(cell)
     # A notebook shared by foreach stages defaults to one item of one of them.
     candidates = [
         spec for spec in stage.STAGES.values()
-        if spec.notebook == notebook and (spec.items is None or cell.get("env") in spec.items(params))
+        if spec.notebook == notebook and (spec.items is None or item in spec.items(params))
     ]
-    assert candidates, f"{notebook}: its default env {cell.get('env')!r} is no item of its stages"
+    assert candidates, f"{notebook}: its default item {item!r} is no item of its stages"
     spec = candidates[0]
-    assert cell == spec.parameters(params, cell.get("env") if spec.items else None)
+    assert cell == spec.parameters(params, item if spec.items else None)
 
 
 def test_gridworld_notebook_runs_on_smoke_profile(project_copy):
@@ -78,24 +96,37 @@ def test_dvc_repro_is_incremental(project_copy):
     for cmd in (["git", "init", "-q"], ["git", "add", "-A"], ["git", "commit", "-qm", "init"]):
         subprocess.run(cmd, cwd=project, check=True, env=env)
     first = _dvc(project, "repro")
-    for name in ("gridworld", "expert_source@Reacher-obsreward-v0", "expert_target@Reacher-3joints-v0",
-                 "data_target@Reacher-3joints-v0", "data_source@Reacher-obsreward-v0"):
+    for name in (*CORE_STAGES, *CDPC_STAGES):
         assert f"Running stage '{name}'" in first, name
+    for fig in ("fig6_decoder_performance", "fig7_without_preferences", "fig8_preference_accuracy", "planners"):
+        assert (project / "figures" / "cdpc" / "reacher-3joints" / f"{fig}.png").stat().st_size > 1000, fig
+    summary = json.loads((project / "metrics" / "cdpc_summary" / "reacher-3joints.json").read_text())
+    assert set(summary["methods"]) >= {"cdpc", "cdpc_no_pref", "untrained_decoder", "bc", "expert", "random",
+                                       "zero_action", "cdpc_cem", "cdpc_mppi"}
+    assert set(summary["targets"]) == {"cdpc_above_bc", "cdpc_above_cdpc_no_pref", "cdpc_above_untrained_decoder",
+                                       "cdpc_normalized_score_at_least_0.9"}
     second = _dvc(project, "repro")
     assert "Running stage" not in second and "up to date" in second
     text = (project / "params.yaml").read_text()
-    # A param no stage reads reruns nothing...
-    (project / "params.yaml").write_text(text.replace("seeds: 1", "seeds: 2"))
+    # A comment reruns nothing...
+    (project / "params.yaml").write_text(text + "# a note\n")
     assert "Running stage" not in _dvc(project, "repro")
+    # ...a planner param reruns the evaluation and its figures only...
+    (project / "params.yaml").write_text(text.replace("samples: 8", "samples: 9"))
+    rerun = _dvc(project, "repro")
+    assert "Running stage 'evaluate@reacher-3joints-0'" in rerun and "Running stage 'cdpc_figures@reacher-3joints'" in rerun
+    assert rerun.count("Running stage") == 2
     # ...a gridworld param reruns the gridworld only...
-    text = text.replace("steps: 20", "steps: 21")
+    text = text.replace("samples: 8", "samples: 9").replace("steps: 20", "steps: 21")
     (project / "params.yaml").write_text(text)
     rerun = _dvc(project, "repro")
     assert "Running stage 'gridworld'" in rerun and rerun.count("Running stage") == 1
-    # ...and a teacher param reruns the target data only.
+    # ...and a teacher param reruns the target data and what learns from it, never the experts.
     (project / "params.yaml").write_text(text.replace("flip_ratio: 0.0", "flip_ratio: 0.1"))
     rerun = _dvc(project, "repro")
-    assert "Running stage 'data_target@Reacher-3joints-v0'" in rerun and rerun.count("Running stage") == 1
+    assert "Running stage 'data_target@Reacher-3joints-v0'" in rerun
+    assert all(f"Running stage '{name}'" in rerun for name in CDPC_STAGES)
+    assert rerun.count("Running stage") == 1 + len(CDPC_STAGES)
     assert "zero_dcc_loss_decoders" in _dvc(project, "metrics", "show")
     assert "preferences.flip_ratio" in _dvc(project, "params", "diff")
 

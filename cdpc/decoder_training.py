@@ -1,0 +1,322 @@
+"""Training the state decoder φθ⁻¹ by preference consistency (Eq. 5, Alg. 1 of the paper).
+
+One Adam step, in the order the paper writes it:
+
+1. draw `batch_pairs` labelled pairs (τ_i, τ_j, y) of D_tar trajectories;
+2. decode both trajectories of every pair with the LSTM decoder → source states;
+3. L_pref: Bradley–Terry loss on the (discounted) source returns of the decoded pairs;
+4. L_dcc: on `dcc_transitions` decoded transitions (φ⁻¹(s), φ⁻¹(s′)) of those trajectories,
+   a ~ π_src(φ⁻¹(s)), the source step T_src(φ⁻¹(s), a) against φ⁻¹(s′), with the true
+   simulator (`cdpc.envs.simulate`) or a learned source dynamics model;
+5. L_rec: the encoder φω maps the decoded states back to the target states;
+6. L_total = L_pref + β1·L_dcc + β2·L_rec; one step on decoder *and* encoder (the authors'
+   code left the encoder's step commented out).
+
+`use_preferences=False` is the ablation of Fig. 7: the same loop without step 3.
+
+The source return of a decoded trajectory uses zero source actions, as the planner's score
+does (`cdpc.mpc.cross_domain_score`): there is no action correspondence, so the control cost
+is left out of both, and what the decoder is trained to rank is exactly what the planner
+maximises.
+
+Checkpoints: the decoder at iteration 0 (untrained) and every `checkpoint_every` iterations
+(the curve of Fig. 6), plus a resumable training state; a killed run resumes where it was.
+No target reward is read here (reward firewall): the inputs are the learner's view of
+D_tar and the preference labels.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+from cdpc import losses
+from cdpc.data import PreferenceLabels, TargetDataset
+from cdpc.io import atomic_path, write_text
+from cdpc.models import Normalizer, StateDecoder, StateEncoder
+
+DCC_FORMS = ("simulator", "model")
+STATE_FILE = "training_state.pt"
+LOG_FILE = "training_log.csv"
+LOG_COLUMNS = ("iteration", "loss", "pref", "dcc", "rec", "batch_pref_accuracy")
+
+
+@dataclass(frozen=True)
+class DecoderSettings:
+    """Hyperparameters of decoder training (defaults: the authors')."""
+
+    iterations: int = 500
+    batch_pairs: int = 32
+    lr: float = 1e-3
+    gamma: float = 0.99
+    beta_dcc: float = 0.1
+    beta_rec: float = 0.3
+    dcc_form: str = "simulator"
+    dcc_transitions: int = 3200
+    checkpoint_every: int = 50
+    use_preferences: bool = True
+    hidden: int = 128
+    dropout: float = 0.1
+
+    def __post_init__(self):
+        for name in ("iterations", "batch_pairs", "dcc_transitions", "checkpoint_every", "hidden"):
+            if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
+                raise ValueError(f"{name} must be a positive integer, got {getattr(self, name)!r}")
+        if self.dcc_form not in DCC_FORMS:
+            raise ValueError(f"dcc_form must be one of {', '.join(DCC_FORMS)}, got {self.dcc_form!r}")
+        if not self.lr > 0 or not 0 <= self.gamma <= 1 or self.beta_dcc < 0 or self.beta_rec < 0:
+            raise ValueError(f"need lr > 0, gamma in [0, 1], betas >= 0; got {self}")
+        if not 0 <= self.dropout < 1:
+            raise ValueError(f"dropout must be in [0, 1), got {self.dropout}")
+
+
+@dataclass(frozen=True)
+class SourceSide:
+    """What decoder training knows of the source domain (all of it is accessible).
+
+    reward(states, actions, next_states) -> rewards: batched torch source reward;
+    policy(states [B, d_src], generator) -> actions [B, a_src]: π_src, sampling its noise from
+    the training loop's generator (so a resumed run draws the same actions);
+    step(states, actions) -> next states [B, d_src]: the true simulator (a constant, not
+    differentiated) for dcc_form "simulator", or a differentiable learned model for "model".
+    """
+
+    reward: Callable
+    policy: Callable[[torch.Tensor, torch.Generator], torch.Tensor]
+    step: Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
+    state_dim: int
+    action_dim: int
+    state_normalizer: Normalizer
+
+
+def source_side(pair, source_expert, source_states, dcc_form: str, source_dynamics=None) -> SourceSide:
+    """The SourceSide of a domain pair: its torch reward, π_src (SB3 SAC, sampled), and the step.
+
+    source_states: source observations (e.g. the source dataset's) for the decoder's output
+    statistics. dcc_form "simulator" steps the true source simulator (`cdpc.envs.simulate`);
+    "model" uses `source_dynamics` (an EnsembleDynamics trained on source data, frozen; the
+    members' mean), differentiable in its inputs.
+    """
+    from cdpc.envs.simulate import simulate
+    from cdpc.experts import policy_actions
+
+    if dcc_form not in DCC_FORMS:
+        raise ValueError(f"dcc_form must be one of {', '.join(DCC_FORMS)}, got {dcc_form!r}")
+
+    def policy(states: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
+        return policy_actions(source_expert, states, deterministic=False, generator=generator)
+
+    if dcc_form == "simulator":
+        def step(states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+            return simulate(pair.source_id, states, actions)
+    else:
+        if source_dynamics is None:
+            raise ValueError("dcc_form 'model' needs source_dynamics (the learned source model)")
+        source_dynamics.eval().requires_grad_(False)  # frozen: only the decoder learns
+
+        def step(states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+            return source_dynamics(states, actions).mean(0)
+
+    return SourceSide(reward=pair.source_reward, policy=policy, step=step, state_dim=pair.source_obs_dim,
+                      action_dim=pair.source_act_dim, state_normalizer=Normalizer.from_data(source_states))
+
+
+class PaddedEpisodes:
+    """Every episode of D_tar as one tensor [E, T_max + 1, d], padded by repeating the last state.
+
+    The decoder is a causal LSTM, so padding after an episode's end never changes the
+    decoding of its real steps; `mask` [E, T_max] marks the real transitions.
+    """
+
+    def __init__(self, dataset: TargetDataset):
+        lengths = np.asarray(dataset.episode_lengths)
+        t_max = int(lengths.max())
+        padded = np.empty((dataset.n_episodes, t_max + 1, dataset.observations.shape[1]), dtype=np.float32)
+        for i, episode in enumerate(dataset.episodes()):
+            n = len(episode.actions)
+            padded[i, : n + 1] = episode.observations
+            padded[i, n + 1:] = episode.observations[-1]
+        self.observations = torch.from_numpy(padded)
+        self.lengths = torch.as_tensor(lengths.copy())
+        self.mask = torch.arange(t_max)[None, :] < self.lengths[:, None]
+
+    def __len__(self) -> int:
+        return len(self.lengths)
+
+
+def decoded_returns(decoded: torch.Tensor, mask: torch.Tensor, source_reward: Callable, source_action_dim: int,
+                    gamma: float) -> torch.Tensor:
+    """Discounted source return of decoded trajectories [B, T+1, d_src] over their real steps.
+
+    Zero source actions (no action correspondence; the planner scores the same way).
+    """
+    actions = decoded.new_zeros(*decoded.shape[:-2], decoded.shape[-2] - 1, source_action_dim)
+    rewards = source_reward(decoded[..., :-1, :], actions, decoded[..., 1:, :])
+    return losses.discounted_return(rewards * mask.to(rewards.dtype), gamma)
+
+
+def new_decoder(dataset: TargetDataset, source_state_normalizer: Normalizer, settings: DecoderSettings,
+                seed: int) -> tuple[StateDecoder, StateEncoder]:
+    """Decoder and encoder with the data's statistics, initialised from `seed`."""
+    target_normalizer = Normalizer.from_data(dataset.observations)
+    torch.manual_seed(seed)
+    decoder = StateDecoder(dataset.observations.shape[1], source_state_normalizer.dim, hidden=settings.hidden,
+                           dropout=settings.dropout, target_normalizer=target_normalizer,
+                           source_normalizer=_copy(source_state_normalizer))
+    encoder = StateEncoder(source_state_normalizer.dim, dataset.observations.shape[1],
+                           source_normalizer=_copy(source_state_normalizer), target_normalizer=_copy(target_normalizer))
+    return decoder, encoder
+
+
+def _copy(normalizer: Normalizer) -> Normalizer:
+    return Normalizer(normalizer.dim, normalizer.mean.clone(), normalizer.std.clone(), normalizer.min_std)
+
+
+def checkpoint_path(out_dir: str | Path, iteration: int) -> Path:
+    return Path(out_dir) / "checkpoints" / f"decoder_{iteration:05d}.pt"
+
+
+def checkpoint_iterations(out_dir: str | Path) -> list[int]:
+    """The iterations of the decoder checkpoints in `out_dir`, ascending (0 = untrained)."""
+    return sorted(int(p.stem.split("_")[1]) for p in (Path(out_dir) / "checkpoints").glob("decoder_*.pt"))
+
+
+def train_decoder(dataset: TargetDataset, labels: PreferenceLabels, source: SourceSide, settings: DecoderSettings,
+                  out_dir: str | Path, *, seed: int, progress: bool = True) -> Path:
+    """Train φθ⁻¹ (and φω) by Eq. 5; write checkpoints to `out_dir`; return the final decoder's path.
+
+    labels: the *training* pairs (`PreferenceLabels.train()`), indexing D_tar's episodes.
+    Resumes from `out_dir`'s training state if one with the same settings and seed exists.
+    """
+    if not isinstance(dataset, TargetDataset):
+        raise TypeError(f"dataset must be the learner's TargetDataset (the reward firewall), got "
+                        f"{type(dataset).__name__}")
+    if len(labels) == 0:
+        raise ValueError("labels holds no pairs: decoder training needs labelled training pairs")
+    if labels.n_trajectories > dataset.n_episodes:
+        raise ValueError(f"the labels index {labels.n_trajectories} trajectories, D_tar has {dataset.n_episodes}")
+    out_dir = Path(out_dir)
+    (out_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
+    run_id = {"settings": asdict(settings), "seed": seed, "pairs": labels.content_hash(),
+              "episodes": dataset.n_episodes, "transitions": dataset.n_transitions}
+
+    episodes = PaddedEpisodes(dataset)
+    decoder, encoder = new_decoder(dataset, source.state_normalizer, settings, seed)
+    parameters = list(decoder.parameters()) + list(encoder.parameters())
+    optimizer = torch.optim.Adam(parameters, lr=settings.lr)
+    generator = torch.Generator().manual_seed(seed)  # pairs, transitions and π_src's noise
+    target_scale = decoder.target_normalizer.std
+    first, second = torch.as_tensor(np.array(labels.first)), torch.as_tensor(np.array(labels.second))
+    label = torch.as_tensor(np.array(labels.label), dtype=torch.float32)
+    log: list[dict] = []
+    start = 0
+
+    state = _read_state(out_dir, run_id)
+    if state is not None:
+        decoder.load_state_dict(state["decoder"])
+        encoder.load_state_dict(state["encoder"])
+        optimizer.load_state_dict(state["optimizer"])
+        generator.set_state(state["generator"])
+        torch.set_rng_state(state["torch_rng"])
+        log, start = state["log"], state["iteration"]
+    else:
+        for stale in (out_dir / "checkpoints").glob("decoder_*.pt"):  # of another configuration
+            stale.unlink()
+        decoder.save(checkpoint_path(out_dir, 0))
+
+    decoder.train()
+    bar = tqdm(range(start, settings.iterations), desc="decoder", disable=not progress,
+               initial=start, total=settings.iterations)
+    for iteration in bar:
+        rows = torch.randint(len(first), (settings.batch_pairs,), generator=generator)
+        trajectories = torch.cat([first[rows], second[rows]])  # [2B]
+        target = episodes.observations[trajectories]  # [2B, T+1, d_tar]
+        mask = episodes.mask[trajectories]  # [2B, T]
+        decoded = decoder(target)  # [2B, T+1, d_src]
+
+        returns = decoded_returns(decoded, mask, source.reward, source.action_dim, settings.gamma)
+        returns_first, returns_second = returns.chunk(2)
+        pref = losses.preference_loss(returns_first, returns_second, label[rows])
+
+        # L_dcc on a subsample of the batch's real transitions
+        where = mask.nonzero()
+        pick = torch.randperm(len(where), generator=generator)[: settings.dcc_transitions]
+        b, t = where[pick, 0], where[pick, 1]
+        now, after = decoded[b, t], decoded[b, t + 1]
+        source_actions = source.policy(now.detach(), generator)
+        if settings.dcc_form == "simulator":
+            dcc = _simulator_dcc(now, after, source_actions, source.step)
+        else:
+            dcc = losses.dcc_loss_model(now, after, source_actions, source.step)
+
+        rec = losses.reconstruction_loss(encoder(decoded[b, t]), target[b, t], scale=target_scale)
+        loss = losses.total_loss(pref, dcc, rec, beta_dcc=settings.beta_dcc, beta_rec=settings.beta_rec,
+                                 use_preferences=settings.use_preferences)
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+
+        decided = label[rows] != 0.5
+        agree = ((returns_first > returns_second) == (label[rows] == 1))[decided].float().mean()
+        log.append({"iteration": iteration + 1, "loss": loss.item(), "pref": pref.item(), "dcc": dcc.item(),
+                    "rec": rec.item(), "batch_pref_accuracy": agree.item() if decided.any() else float("nan")})
+        if progress and iteration % 10 == 0:
+            bar.set_postfix(pref=f"{pref.item():.3f}", dcc=f"{dcc.item():.3f}", rec=f"{rec.item():.3f}")
+        done = iteration + 1
+        if done % settings.checkpoint_every == 0 or done == settings.iterations:
+            decoder.eval()
+            decoder.save(checkpoint_path(out_dir, done))
+            decoder.train()
+            _write_state(out_dir, run_id, decoder, encoder, optimizer, generator, log, done)
+
+    decoder.eval()
+    final = out_dir / "decoder.pt"
+    decoder.save(final)
+    encoder.eval().save(out_dir / "encoder.pt")
+    _write_log(out_dir / LOG_FILE, log)
+    return final
+
+
+def _simulator_dcc(now: torch.Tensor, after: torch.Tensor, actions: torch.Tensor, step: Callable) -> torch.Tensor:
+    """losses.dcc_loss_simulator, dropping decoded states the simulator cannot step.
+
+    A badly decoded state (early in training) can make MuJoCo diverge; those rows carry no
+    information about the correspondence, so they are left out rather than poisoning the mean.
+    """
+    with torch.no_grad():
+        simulated = torch.as_tensor(step(now.detach(), actions.detach()), dtype=after.dtype)
+    finite = torch.isfinite(simulated).all(-1)
+    if not finite.any():
+        return after.sum() * 0.0
+    return losses.dcc_loss_simulator(now[finite], after[finite], actions[finite],
+                                     lambda states, _: simulated[finite])
+
+
+def _read_state(out_dir: Path, run_id: dict) -> dict | None:
+    path = out_dir / STATE_FILE
+    if not path.exists():
+        return None
+    state = torch.load(path, map_location="cpu", weights_only=True)
+    if state.get("run_id") != json.loads(json.dumps(run_id)):
+        return None  # another configuration: start afresh (its checkpoints are overwritten)
+    return state
+
+
+def _write_state(out_dir: Path, run_id: dict, decoder, encoder, optimizer, generator, log, iteration) -> None:
+    with atomic_path(out_dir / STATE_FILE) as tmp:
+        torch.save({"run_id": json.loads(json.dumps(run_id)), "decoder": decoder.state_dict(),
+                    "encoder": encoder.state_dict(), "optimizer": optimizer.state_dict(),
+                    "generator": generator.get_state(), "torch_rng": torch.get_rng_state(),
+                    "log": log, "iteration": iteration}, tmp)
+
+
+def _write_log(path: Path, rows: list[dict]) -> None:
+    lines = [",".join(LOG_COLUMNS)] + [",".join(f"{row[c]:.6g}" if c != "iteration" else str(row[c])
+                                                for c in LOG_COLUMNS) for row in rows]
+    write_text(path, "\n".join(lines) + "\n")

@@ -1,0 +1,126 @@
+"""Measuring methods: true target returns on fresh initial states, preference accuracy, intervals.
+
+This module is on the privileged side of the reward firewall: it runs policies in the
+target env and reads the env's true reward, to *measure*. Nothing it computes is fed to a
+learner. Its reference policies:
+
+- `zero_policy`: the zero action. On Reacher it is the honest floor: uniform random
+  actions lose about −61 a 50-step episode, mostly control cost, so a score normalised by
+  them flatters every method.
+- `random_policy`: uniform random actions from a seeded generator.
+
+Seeds. Evaluation episode i resets the env with seed `EVALUATION_SEED + i`, the same for
+every method and every learning seed, so methods are compared on identical initial states
+(and an interval can be stratified by them). The decoder curve (Fig. 6) uses other
+episodes, `VALIDATION_SEED + i`: choices made by looking at the curve never see the
+evaluation's initial states. Both are far from D_tar's reset seeds, which are hashed from
+the data seed (`cdpc.data.collect.default_reset_seed_base`).
+"""
+
+from __future__ import annotations
+
+import warnings
+from typing import Callable
+
+import numpy as np
+import pandas as pd
+import torch
+
+from cdpc.data import PreferenceLabels
+from cdpc.decoder_training import PaddedEpisodes, decoded_returns
+from cdpc.experts import evaluate_returns
+
+EVALUATION_SEED = 0
+VALIDATION_SEED = 500_000
+
+
+def zero_policy(action_dim: int) -> Callable[[np.ndarray], np.ndarray]:
+    def act(obs: np.ndarray) -> np.ndarray:
+        return np.zeros(action_dim, dtype=np.float32)
+
+    return act
+
+
+class RandomPolicy:
+    """Uniform actions in [low, high]; reseeded at every episode (reproducible per episode)."""
+
+    def __init__(self, low, high):
+        self.low, self.high = np.asarray(low, dtype=np.float32), np.asarray(high, dtype=np.float32)
+        self.rng = np.random.default_rng(0)
+
+    def reset(self, seed: int) -> None:
+        self.rng = np.random.default_rng([seed, 0x7A4D])
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        return self.rng.uniform(self.low, self.high).astype(np.float32)
+
+
+def episode_returns(policy: Callable, env_id: str, episodes: int, *, validation: bool = False,
+                    max_episode_steps: int = 0, label: str | None = None) -> np.ndarray:
+    """True undiscounted target returns [episodes] of `policy` on the evaluation (or validation) episodes.
+
+    max_episode_steps > 0 caps each episode (a smoke-scale shortcut; 0 keeps the env's own).
+    """
+    env_kwargs = {"max_episode_steps": max_episode_steps} if max_episode_steps else {}
+    base = VALIDATION_SEED if validation else EVALUATION_SEED
+    return evaluate_returns(policy, env_id, episodes, base, env_kwargs=env_kwargs, progress=label)
+
+
+@torch.no_grad()
+def preference_accuracy(decoder, episodes: PaddedEpisodes, labels: PreferenceLabels, source_reward: Callable,
+                        source_action_dim: int, gamma: float) -> float:
+    """App. C.3: share of strictly labelled pairs whose decoded source returns keep the label's order.
+
+    labels: the held-out pairs (`PreferenceLabels.heldout_pairs()`); equal labels are skipped.
+    """
+    strict = labels.label != 0.5
+    if not strict.any():
+        raise ValueError("no strictly labelled pairs to measure preference accuracy on")
+    first, second = (torch.as_tensor(x[strict]) for x in (labels.first, labels.second))
+    decoder.eval()
+    returns = []
+    for rows in (first, second):
+        decoded = decoder(episodes.observations[rows])
+        returns.append(decoded_returns(decoded, episodes.mask[rows], source_reward, source_action_dim, gamma))
+    predicted_first = (returns[0] > returns[1]).numpy()
+    return float((predicted_first == (labels.label[strict] == 1)).mean())
+
+
+def normalized_score(value, random_return: float, expert_return: float):
+    """(R − R_random) / (R_expert − R_random): 0 at the random policy, 1 at the target expert."""
+    if expert_return == random_return:
+        raise ValueError("expert and random returns are equal: the normalised score is undefined")
+    return (np.asarray(value, dtype=np.float64) - random_return) / (expert_return - random_return)
+
+
+def interval_estimates(returns: dict[str, np.ndarray], *, reps: int = 2000, seed: int = 0) -> pd.DataFrame:
+    """Mean and 95% interval of each method's returns [seeds, episodes], by rliable's stratified bootstrap.
+
+    The strata are the evaluation episodes (the same initial states for every method and
+    seed); within each, seeds are resampled. One row per method: mean, low, high.
+    """
+    from rliable import library as rly  # imports arch: slow, so only when needed
+
+    matrices = {}
+    for method, values in returns.items():
+        matrix = np.asarray(values, dtype=np.float64)
+        if matrix.ndim != 2 or matrix.size == 0:
+            raise ValueError(f"returns[{method!r}] must be a non-empty [seeds, episodes] array, got {matrix.shape}")
+        matrices[method] = matrix
+    means, intervals = {}, {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)  # arch's deprecation notices
+        # rliable's stratified bootstrap draws from NumPy's *global* stream (its random_state
+        # argument never reaches the draws), so seed that stream per method and restore it.
+        outer = np.random.get_state()
+        try:
+            for method, matrix in matrices.items():
+                np.random.seed(seed)
+                mean, interval = rly.get_interval_estimates({method: matrix}, lambda x: np.array([x.mean()]),
+                                                            reps=reps)
+                means[method], intervals[method] = mean[method], interval[method]
+        finally:
+            np.random.set_state(outer)
+    return pd.DataFrame([{"method": m, "mean": float(means[m][0]), "low": float(intervals[m][0, 0]),
+                          "high": float(intervals[m][1, 0]), "seeds": matrices[m].shape[0],
+                          "episodes": matrices[m].shape[1]} for m in matrices])

@@ -1,0 +1,81 @@
+"""Where each stage of the CDPC pipeline reads and writes, for one task (a domain pair) and seed.
+
+    data/experts/<env>/expert.zip              SAC experts (pi_src; the target expert)
+    data/target/<target env>/episodes          D_tar (learners: cdpc.data.load_learner_dataset)
+    data/target/<target env>/preferences       the teacher's labels
+    data/source/<source env>/episodes          source rollouts with rewards
+    data/cdpc/<task>/seed<k>/models            target dynamics, BC policy, learned source dynamics
+    data/cdpc/<task>/seed<k>/decoder_<variant> decoder checkpoints (variant: cdpc, no_pref)
+    metrics/cdpc/<task>/seed<k>/               per-seed metrics, returns and curves
+    metrics/cdpc_summary/<task>.json, .csv     aggregated over seeds (stage cdpc_figures)
+    figures/cdpc/<task>/                       Fig. 6, 7, 8 and the planner comparison
+
+One object names all of it, so notebooks never assemble paths by hand.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from cdpc.envs.pairs import PAIR_ENV_IDS, env_key
+
+
+@dataclass(frozen=True)
+class TaskFiles:
+    root: Path
+    task: str
+
+    def __post_init__(self):
+        if self.task not in PAIR_ENV_IDS:
+            raise ValueError(f"unknown task {self.task!r}; known tasks: {', '.join(PAIR_ENV_IDS)}")
+        object.__setattr__(self, "root", Path(self.root))
+
+    @property
+    def source_env(self) -> str:
+        return env_key(PAIR_ENV_IDS[self.task][0])
+
+    @property
+    def target_env(self) -> str:
+        return env_key(PAIR_ENV_IDS[self.task][1])
+
+    @property
+    def source_expert(self) -> Path:
+        return self.root / "data" / "experts" / self.source_env / "expert.zip"
+
+    @property
+    def target_expert(self) -> Path:
+        return self.root / "data" / "experts" / self.target_env / "expert.zip"
+
+    @property
+    def target_dataset(self) -> Path:
+        return self.root / "data" / "target" / self.target_env / "episodes"
+
+    @property
+    def preferences(self) -> Path:
+        return self.root / "data" / "target" / self.target_env / "preferences"
+
+    @property
+    def source_dataset(self) -> Path:
+        return self.root / "data" / "source" / self.source_env / "episodes"
+
+    def run(self, seed: int) -> Path:
+        return self.root / "data" / "cdpc" / self.task / f"seed{seed}"
+
+    def models(self, seed: int) -> Path:
+        return self.run(seed) / "models"
+
+    def decoder(self, seed: int, variant: str) -> Path:
+        return self.run(seed) / f"decoder_{variant}"
+
+    def metrics(self, seed: int | None = None) -> Path:
+        folder = self.root / "metrics" / "cdpc" / self.task
+        return folder if seed is None else folder / f"seed{seed}"
+
+    def summary(self, suffix: str) -> Path:
+        """The over-seeds summary, `suffix` ".json" or ".csv"."""
+        return self.root / "metrics" / "cdpc_summary" / f"{self.task}{suffix}"
+
+    @property
+    def figures(self) -> Path:
+        return self.root / "figures" / "cdpc" / self.task

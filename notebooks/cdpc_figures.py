@@ -1,0 +1,136 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#   kernelspec:
+#     display_name: Python (cdpc)
+#     language: python
+#     name: cdpc
+# ---
+
+# %% [markdown]
+# # CDPC's results for one task, over seeds: Fig. 6, 7, 8 and the planners compared
+#
+# Everything here is redrawn from the per-seed metrics of the `evaluate` stage
+# (`metrics/cdpc/<task>/seed<k>/`): no model runs in this notebook.
+#
+# Intervals: final returns get rliable's stratified-bootstrap 95% interval (strata: the
+# evaluation episodes, which share their initial states across methods and seeds; seeds
+# resampled within each); curves and accuracies get a 95% t-interval over seeds.
+
+# %% tags=["parameters"]
+task = "reacher-3joints"
+seeds = [0, 1, 2]
+
+# %%
+import json
+
+import numpy as np
+import pandas as pd
+from IPython.display import display
+
+from cdpc import config, evaluate, plots
+from cdpc.io import write_json, write_text
+from cdpc.paths import project_root
+from cdpc.study import TaskFiles
+
+config.validate_section("study", {"tasks": [task], "seeds": seeds})
+files = TaskFiles(project_root(), task)
+plots.apply_style()
+
+returns = pd.concat([pd.read_csv(files.metrics(s) / "returns.csv").assign(seed=s) for s in seeds])
+curve = pd.concat([pd.read_csv(files.metrics(s) / "curve.csv").assign(seed=s) for s in seeds])
+per_seed = {s: json.loads((files.metrics(s) / "evaluation.json").read_text()) for s in seeds}
+methods = list(dict.fromkeys(returns["method"]))
+
+# %% [markdown]
+# ## Final returns: every method, mean and 95% interval
+
+# %%
+matrices = {m: returns[returns["method"] == m].pivot(index="seed", columns="episode", values="return").to_numpy()
+            for m in methods}
+summary = evaluate.interval_estimates(matrices)
+random_return, expert_return = summary.set_index("method").loc[["random", "expert"], "mean"]
+zero_return = summary.set_index("method").loc["zero_action", "mean"]
+for column in ("mean", "low", "high"):
+    summary[f"normalized_{column}"] = evaluate.normalized_score(summary[column], random_return, expert_return)
+    # the same with the zero action as 0: on Reacher random actions are a flattering floor
+    summary[f"zero_normalized_{column}"] = evaluate.normalized_score(summary[column], zero_return, expert_return)
+accuracy = pd.DataFrame([{"method": m, "seed": s, "preference_accuracy": per_seed[s]["methods"][m]["preference_accuracy"]}
+                         for s in seeds for m in methods if "preference_accuracy" in per_seed[s]["methods"][m]])
+accuracy_summary = pd.DataFrame([{"method": m, **dict(zip(("mean", "low", "high"),
+                                                          plots.mean_and_interval(g["preference_accuracy"])))}
+                                 for m, g in accuracy.groupby("method", sort=False)])
+display(summary.round(3))
+display(accuracy_summary.round(3))
+
+# %% [markdown]
+# ## The claims checked (issue 5's targets)
+#
+# CDPC must beat the BC policy it plans around, the ablation without L_pref, and the same
+# planner with an untrained decoder, each by more than the 95% intervals (CDPC's lower bound
+# above the other's upper bound), with a normalised score of at least 0.9.
+
+# %%
+by_method = summary.set_index("method")
+checks = {f"cdpc_above_{other}": bool(by_method.loc["cdpc", "low"] > by_method.loc[other, "high"])
+          for other in ("bc", "cdpc_no_pref", "untrained_decoder")}
+checks["cdpc_normalized_score_at_least_0.9"] = bool(by_method.loc["cdpc", "normalized_mean"] >= 0.9)
+checks
+
+# %% [markdown]
+# ## Fig. 6: decoder performance (validation return vs decoder training iterations)
+
+# %%
+references = {"expert": expert_return, "BC": by_method.loc["bc", "mean"]}
+fig6 = plots.plot_decoder_curve(curve, references, methods=["cdpc"], title=f"{task}: decoder performance")
+files.figures.mkdir(parents=True, exist_ok=True)
+plots.save(fig6, files.figures / "fig6_decoder_performance")
+
+# %% [markdown]
+# ## Fig. 7: with and without L_pref
+
+# %%
+fig7 = plots.plot_decoder_curve(curve, references, methods=["cdpc", "cdpc_no_pref"],
+                                title=f"{task}: ablation of L_pref")
+plots.save(fig7, files.figures / "fig7_without_preferences")
+
+# %% [markdown]
+# ## Fig. 8: preference accuracy of the decoders (held-out pairs)
+
+# %%
+fig8 = plots.plot_method_bars(accuracy_summary, f"{task}: preference accuracy", "held-out preference accuracy",
+                              reference={"chance": 0.5})
+plots.save(fig8, files.figures / "fig8_preference_accuracy")
+fig8b = plots.plot_decoder_curve(curve, {"chance": 0.5}, value="preference_accuracy",
+                                 ylabel="held-out preference accuracy", methods=["cdpc", "cdpc_no_pref"],
+                                 title=f"{task}: preference accuracy during training")
+plots.save(fig8b, files.figures / "fig8_preference_accuracy_curve")
+
+# %% [markdown]
+# ## The planners compared, and every method's final return
+
+# %%
+planners = [m for m in ("cdpc", "cdpc_cem", "cdpc_mppi") if m in matrices]
+fig_planners = plots.plot_method_bars(summary[summary["method"].isin(planners)], f"{task}: planners",
+                                      "final true target return", reference={"BC": references["BC"],
+                                                                             "expert": expert_return})
+plots.save(fig_planners, files.figures / "planners")
+fig_all = plots.plot_method_bars(summary, f"{task}: final return of every method", "final true target return")
+plots.save(fig_all, files.figures / "final_returns")
+
+# %%
+files.summary(".csv").parent.mkdir(parents=True, exist_ok=True)
+write_text(files.summary(".csv"), summary.to_csv(index=False))
+write_json(files.summary(".json"), {
+    "task": task, "seeds": seeds, "episodes": int(summary["episodes"].iloc[0]),
+    "methods": {row.method: {"mean": row.mean, "low": row.low, "high": row.high,
+                             "normalized_score": row.normalized_mean,
+                             "zero_normalized_score": row.zero_normalized_mean} for row in summary.itertuples()},
+    "preference_accuracy": {row.method: {"mean": row.mean, "low": row.low, "high": row.high}
+                            for row in accuracy_summary.itertuples()},
+    "targets": checks,
+})

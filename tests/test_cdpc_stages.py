@@ -1,0 +1,43 @@
+"""The CDPC stages end to end on the smoke profile, for a MuJoCo pair with 1000-step episodes.
+
+reacher-3joints runs through `dvc repro` in test_stages.py; here halfcheetah-3legs (a
+second back leg: 23-dim observation, 9 actions) runs the same notebooks stage by stage,
+its episodes capped at 40 steps (data.max_episode_steps) so that it takes seconds.
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from cdpc import stage
+
+HALFCHEETAH = {
+    "study": {"tasks": ["halfcheetah-3legs"]},
+    "experts": {"source_steps": {"HalfCheetah-obsreward-v0": 200}, "target_steps": {"HalfCheetah-3legs-v0": 200},
+                "eval_episodes": 1, "eval_every": 200, "checkpoint_every": 200},
+    "data": {"transitions": 1200, "source_transitions": 400, "max_episode_steps": 40},
+    "preferences": {"n_pairs": 60, "n_heldout_pairs": 10},
+    "decoder": {"dcc_form": "model"},  # the learned source model; reacher's repro test uses the simulator
+}
+
+
+def test_halfcheetah_3legs_runs_every_cdpc_stage(project_copy):
+    project = project_copy(profile="smoke", overrides=HALFCHEETAH)
+    for name, item in (("expert_source", "HalfCheetah-obsreward-v0"), ("expert_target", "HalfCheetah-3legs-v0"),
+                       ("data_source", "HalfCheetah-obsreward-v0"), ("data_target", "HalfCheetah-3legs-v0"),
+                       ("models", "halfcheetah-3legs/0"), ("decoder", "halfcheetah-3legs/0/cdpc"),
+                       ("decoder", "halfcheetah-3legs/0/no_pref"), ("evaluate", "halfcheetah-3legs/0"),
+                       ("cdpc_figures", "halfcheetah-3legs")):
+        stage.run(name, item, root=project)
+    run = project / "data" / "cdpc" / "halfcheetah-3legs" / "seed0"
+    assert (run / "models" / "source_dynamics.pt").is_file()
+    assert sorted(p.name for p in (run / "decoder_cdpc" / "checkpoints").iterdir()) == [
+        "decoder_00000.pt", "decoder_00002.pt", "decoder_00004.pt"]
+    evaluation = json.loads((project / "metrics" / "cdpc" / "halfcheetah-3legs" / "seed0" / "evaluation.json").read_text())
+    assert evaluation["episodes"] == 2
+    for method in ("cdpc", "cdpc_no_pref", "untrained_decoder", "bc", "expert", "random", "zero_action"):
+        assert isinstance(evaluation["methods"][method]["return_mean"], float), method
+    assert 0.0 <= evaluation["methods"]["cdpc"]["preference_accuracy"] <= 1.0
+    assert (project / "figures" / "cdpc" / "halfcheetah-3legs" / "fig6_decoder_performance.pdf").is_file()

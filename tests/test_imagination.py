@@ -1,0 +1,204 @@
+"""Imagination equals the reference composition of cdpc.mpc and cdpc.models, only faster.
+
+The reference: actions clamp(bc(s_t) + noise_t) rolled by dynamics.predict(member="spread"),
+scored by cdpc.mpc.cross_domain_score with the decoder module and the source reward. Random
+models with non-trivial normalisers, so that the folding of every normaliser is exercised.
+"""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from cdpc import mpc
+from cdpc.envs.source_rewards import halfcheetah_reward, reacher_reward
+from cdpc.imagination import Imagination
+from cdpc.models import BCPolicy, EnsembleDynamics, Normalizer, StateDecoder
+
+# (d_tar, a, d_src, a_src, reward, dynamics hidden, dynamics layers): Reacher-3joints sizes,
+# and a HalfCheetah-sized source with a smaller, shallower dynamics model.
+SIZES = {
+    "reacher3": (13, 3, 10, 2, reacher_reward, 250, 5),
+    "cheetah": (11, 4, 17, 6, halfcheetah_reward, 64, 2),
+}
+H, MEMBERS, LOW, HIGH, GAMMA = 7, 5, -0.5, 0.6, 0.95
+
+
+def normalizer(dim: int, generator: torch.Generator, scale: float = 1.0) -> Normalizer:
+    return Normalizer(dim, scale * torch.randn(dim, generator=generator),
+                      scale * (torch.rand(dim, generator=generator) + 0.5))
+
+
+def make_models(name: str, device: str = "cpu"):
+    d, a, d_src, a_src, reward, hidden, layers = SIZES[name]
+    torch.manual_seed(0)
+    g = torch.Generator().manual_seed(1)
+    bc = BCPolicy(d, a, low=-0.8, high=0.9, state_normalizer=normalizer(d, g))
+    dynamics = EnsembleDynamics(d, a, members=MEMBERS, hidden=hidden, layers=layers,
+                                state_normalizer=normalizer(d, g), action_normalizer=normalizer(a, g),
+                                delta_normalizer=normalizer(d, g, scale=0.05))
+    decoder = StateDecoder(d, d_src, target_normalizer=normalizer(d, g), source_normalizer=normalizer(d_src, g))
+    return [model.to(device).eval() for model in (bc, dynamics, decoder)], (d, a, a_src, reward)
+
+
+def reference(models, sizes, state, noise):
+    """(actions, target states, scores) composed from the public models and cdpc.mpc."""
+    bc, dynamics, decoder = models
+    _, _, a_src, reward = sizes
+
+    def rollout(start, actions):
+        states = [start.expand(actions.shape[0], -1)]
+        for t in range(actions.shape[1]):
+            states.append(dynamics.predict(states[-1], actions[:, t], member="spread"))
+        return torch.stack(states, 1)
+
+    with torch.no_grad():
+        states, actions = [state.expand(noise.shape[0], -1)], []
+        for t in range(noise.shape[1]):
+            actions.append(torch.clamp(bc(states[-1]) + noise[:, t], LOW, HIGH))
+            states.append(dynamics.predict(states[-1], actions[-1], member="spread"))
+        actions, states = torch.stack(actions, 1), torch.stack(states, 1)
+    scores = mpc.cross_domain_score(state, rollout, decoder, reward, a_src, gamma=GAMMA)(actions)
+    return actions, states, scores
+
+
+def make_imagination(models, sizes):
+    bc, dynamics, decoder = models
+    _, _, a_src, reward = sizes
+    return Imagination(bc, dynamics, decoder, reward, a_src, H, gamma=GAMMA, action_low=LOW, action_high=HIGH)
+
+
+def close(actual, expected):
+    torch.testing.assert_close(actual, expected, rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("name", SIZES)
+@pytest.mark.parametrize("m", [1, 5, 23])
+def test_closed_loop_and_score_equal_the_reference(name, m):
+    models, sizes = make_models(name)
+    d, a = sizes[:2]
+    g = torch.Generator().manual_seed(2)
+    state, noise = torch.randn(d, generator=g), 0.4 * torch.randn(m, H, a, generator=g)
+    noise[m // 2:, 1:] = 0.0  # rows with noise on the first action only, as the paper's planner
+    imagination = make_imagination(models, sizes)
+    ref_actions, ref_states, ref_scores = reference(models, sizes, state, noise)
+
+    actions, states, scores = imagination.closed_loop(state, noise)
+    assert (actions.shape, states.shape, scores.shape) == ((m, H, a), (m, H + 1, d), (m,))
+    close(actions, ref_actions)
+    close(states, ref_states)
+    close(scores, ref_scores)
+    # open loop on the same actions: the same states, so the same scores
+    close(imagination.score(state, ref_actions), ref_scores)
+    close(imagination.nominal(state), reference(models, sizes, state, torch.zeros(1, H, a))[0][0])
+
+
+def test_open_loop_scores_arbitrary_sequences_like_cross_domain_score():
+    models, sizes = make_models("reacher3")
+    bc, dynamics, decoder = models
+    d, a, a_src, reward = sizes
+    g = torch.Generator().manual_seed(3)
+    state, actions = torch.randn(d, generator=g), torch.rand(12, H, a, generator=g) - 0.5
+
+    def rollout(start, actions):
+        states = [start.expand(actions.shape[0], -1)]
+        for t in range(actions.shape[1]):
+            states.append(dynamics.predict(states[-1], actions[:, t], member="spread"))
+        return torch.stack(states, 1)
+
+    expected = mpc.cross_domain_score(state, rollout, decoder, reward, a_src, gamma=GAMMA)(actions)
+    close(make_imagination(models, sizes).score(state, actions), expected)
+
+
+def test_closed_loop_actions_respect_the_bounds():
+    models, sizes = make_models("reacher3")
+    d, a = sizes[:2]
+    noise = 3.0 * torch.randn(40, H, a, generator=torch.Generator().manual_seed(4))
+    actions, _, scores = make_imagination(models, sizes).closed_loop(torch.randn(d), noise)
+    assert actions.min() >= LOW and actions.max() <= HIGH
+    assert (actions == LOW).any() and (actions == HIGH).any()  # the noise did push past both bounds
+    assert torch.isfinite(scores).all()
+
+
+def test_per_dimension_bounds():
+    models, sizes = make_models("reacher3")
+    bc, dynamics, decoder = models
+    d, a, a_src, reward = sizes
+    low, high = torch.tensor([-0.1, -0.2, -0.3]), torch.tensor([0.1, 0.2, 0.3])
+    imagination = Imagination(bc, dynamics, decoder, reward, a_src, H, action_low=low, action_high=high)
+    actions, _, _ = imagination.closed_loop(torch.randn(d), 5.0 * torch.randn(9, H, a))
+    assert (actions >= low).all() and (actions <= high).all()
+
+
+def test_refresh_reads_new_weights():
+    models, sizes = make_models("reacher3")
+    d, a = sizes[:2]
+    imagination = make_imagination(models, sizes)
+    state, noise = torch.randn(d), torch.zeros(6, H, a)
+    before = imagination.closed_loop(state, noise)[2]
+    with torch.no_grad():
+        models[1].net[0].weight.mul_(1.5)
+    close(imagination.closed_loop(state, noise)[2], before)  # a copy: unchanged until refresh
+    imagination.refresh()
+    close(imagination.closed_loop(state, noise)[2], reference(models, sizes, state, noise)[2])
+
+
+@pytest.mark.parametrize("bad_state", [torch.zeros(12), torch.zeros(1, 13), [0.0] * 13])
+def test_wrong_state_raises(bad_state):
+    models, sizes = make_models("reacher3")
+    imagination = make_imagination(models, sizes)
+    with pytest.raises(ValueError, match="state must be a tensor of shape \\[13\\]"):
+        imagination.closed_loop(bad_state, torch.zeros(4, H, 3))
+    with pytest.raises(ValueError, match="state must be"):
+        imagination.nominal(bad_state)
+
+
+@pytest.mark.parametrize("shape", [(4, H + 1, 3), (4, H, 2), (H, 3), (0, H, 3)])
+def test_wrong_noise_or_actions_raise(shape):
+    models, sizes = make_models("reacher3")
+    imagination = make_imagination(models, sizes)
+    with pytest.raises(ValueError, match=f"noise must be a tensor of shape \\[m >= 1, {H}, 3\\]"):
+        imagination.closed_loop(torch.zeros(13), torch.zeros(shape))
+    with pytest.raises(ValueError, match="actions must be a tensor of shape"):
+        imagination.score(torch.zeros(13), torch.zeros(shape))
+
+
+def test_constructor_checks():
+    models, sizes = make_models("reacher3")
+    bc, dynamics, decoder = models
+    with pytest.raises(ValueError, match="horizon"):
+        Imagination(bc, dynamics, decoder, reacher_reward, 2, 0)
+    with pytest.raises(ValueError, match="action_low must be <= action_high"):
+        Imagination(bc, dynamics, decoder, reacher_reward, 2, H, action_low=1.0, action_high=-1.0)
+    with pytest.raises(ValueError, match="scalars or of length 3"):
+        Imagination(bc, dynamics, decoder, reacher_reward, 2, H, action_low=[-1.0, -1.0])
+    other_decoder = StateDecoder(12, 10).eval()
+    with pytest.raises(ValueError, match="decoder reads target states of 12"):
+        Imagination(bc, dynamics, other_decoder, reacher_reward, 2, H)
+
+
+def test_drives_the_planners():
+    """As RandomShooting's candidates and as CEM's ScoreFn: plans inside the bounds."""
+    models, sizes = make_models("reacher3")
+    d, a = sizes[:2]
+    imagination, state = make_imagination(models, sizes), torch.randn(d)
+    noise = torch.zeros(17, H, a)
+    noise[:, 0] = 0.1 * torch.randn(17, a)
+    actions, _, scores = imagination.closed_loop(state, noise)
+    shooting = mpc.RandomShooting(H, 17, LOW, HIGH)
+    first = shooting.plan(None, lambda candidates: imagination.score(state, candidates), sample_sequences=lambda n: actions)
+    assert torch.equal(first, actions[scores.argmax(), 0])
+    cem = mpc.CEM(H, 16, elites=4, iterations=2, action_low=LOW, action_high=HIGH)
+    first = cem.plan(imagination.nominal(state), lambda candidates: imagination.score(state, candidates))
+    assert first.shape == (a,) and (first >= LOW).all() and (first <= HIGH).all()
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+def test_cuda_equals_cpu():
+    cpu_models, sizes = make_models("reacher3")
+    cuda_models, _ = make_models("reacher3", device="cuda")
+    state, noise = torch.randn(sizes[0]), 0.3 * torch.randn(11, H, sizes[1])
+    expected = make_imagination(cpu_models, sizes).closed_loop(state, noise)
+    actual = make_imagination(cuda_models, sizes).closed_loop(state.cuda(), noise.cuda())
+    for x, y in zip(actual, expected):
+        torch.testing.assert_close(x.cpu(), y, rtol=1e-4, atol=1e-4)
