@@ -219,6 +219,33 @@ stages:
           x_label: decoder training iterations
           y_label: average validation return
 
+  baselines:          # BC-top-X%, SAC-Off-TR, SAC-Off-RM: target policies learned from D_tar alone
+    matrix:
+      task: ${study.tasks}
+      seed: ${study.seeds}
+    cmd: python -m cdpc.stage baselines ${item.task}/${item.seed}
+    deps:
+      - notebooks/baselines.py
+      - cdpc/baselines
+      - cdpc/models
+      - cdpc/evaluate.py
+      - cdpc/experts.py
+      - cdpc/data/ranking.py
+      - data/target
+    params:
+      - baselines
+      - experts.sac
+      - evaluation.episodes
+      - data.max_episode_steps
+    outs:
+      - data/cdpc/${item.task}/seed${item.seed}/baselines
+      - data/notebooks/baselines/${item.task}/${item.seed}.ipynb
+    metrics:
+      - metrics/cdpc/${item.task}/seed${item.seed}/baselines.json:
+          cache: false
+      - metrics/cdpc/${item.task}/seed${item.seed}/baseline_returns.csv:
+          cache: false
+
   cdpc_figures:       # Fig. 6, 7, 8 and the planners, aggregated over seeds
     foreach: ${study.tasks}
     do:

@@ -90,6 +90,13 @@ mpc:                  # the cross-domain planner (Fig. 3)
   init_std: 0.05              # CEM / MPPI sampling std, chosen like noise_std: wider search exploits the model
   temperature: 1.0
 
+baselines:            # learned from D_tar alone (stage baselines@TASK-SEED); SAC uses experts.sac
+  bc_fractions: [0.1, 0.2, 0.5]
+  bc_iterations: 5000
+  sac_gradient_steps: 10000
+  reward_model_iterations: 2000
+  reward_model_batch_pairs: 32
+
 evaluation:           # true target return on fresh initial states (never the data's)
   episodes: 20
   validation_episodes: 5

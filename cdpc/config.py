@@ -63,6 +63,12 @@ def share() -> Rule:
     return Rule((int, float), "a share in (0, 1]", lambda v: 0.0 < v <= 1.0)
 
 
+def shares() -> Rule:
+    return Rule((list,), "a non-empty list of distinct shares in (0, 1]",
+                lambda v: bool(v) and len(set(v)) == len(v)
+                and all(isinstance(x, (int, float)) and not isinstance(x, bool) and 0 < x <= 1 for x in v))
+
+
 def one_of(*choices: str) -> Rule:
     return Rule((str,), f"one of {', '.join(choices)}", lambda v: v in choices)
 
@@ -250,6 +256,18 @@ class EvaluationParams:
 
 
 @dataclass(frozen=True)
+class BaselineParams:
+    """The baselines that learn from D_tar alone (stage baselines@TASK-SEED)."""
+
+    bc_fractions: list = param(shares(), "X of BC-top-X%: shares of D_tar's episodes, best first by the "
+                                         "preference-fitted ranking")
+    bc_iterations: int = param(integer(1), "minibatch steps of each BC-top-X% policy")
+    sac_gradient_steps: int = param(integer(1), "gradient steps of SAC-Off-TR and SAC-Off-RM (experts.sac settings)")
+    reward_model_iterations: int = param(integer(1), "steps of SAC-Off-RM's Bradley-Terry reward model")
+    reward_model_batch_pairs: int = param(integer(1), "labelled pairs per reward-model step")
+
+
+@dataclass(frozen=True)
 class Params:
     gridworld: GridworldParams
     study: StudyParams
@@ -260,6 +278,7 @@ class Params:
     decoder: DecoderParams
     mpc: MPCParams
     evaluation: EvaluationParams
+    baselines: BaselineParams
 
 
 SECTIONS: dict[str, type] = {
@@ -272,6 +291,7 @@ SECTIONS: dict[str, type] = {
     "decoder": DecoderParams,
     "mpc": MPCParams,
     "evaluation": EvaluationParams,
+    "baselines": BaselineParams,
 }
 
 

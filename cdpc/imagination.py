@@ -234,13 +234,25 @@ def _bc_weights(bc: BCPolicy, device: torch.device):
     if activations != [torch.nn.GELU] * (len(linears) - 1) + [torch.nn.Tanh] or \
             any(m.approximate != "none" for m in bc.net if isinstance(m, torch.nn.GELU)):
         raise ValueError("Imagination expects BCPolicy's Linear/GELU(exact) ... Linear/Tanh network")
-    layers = [(m.weight.detach().to(device, torch.float32).clone(), m.bias.detach().to(device, torch.float32).clone())
-              for m in linears]
+    layers = [(_flush_subnormal(m.weight.detach().to(device, torch.float32)),
+               _flush_subnormal(m.bias.detach().to(device, torch.float32))) for m in linears]
     mean, std = _stats(bc.state_normalizer, device)
     layers[0] = _fold_input(*layers[0], mean, std)
     low, high = bc.low.detach().to(device, torch.float32), bc.high.detach().to(device, torch.float32)
     scale = 0.5 * (high - low)
     return layers, scale, low + scale
+
+
+def _flush_subnormal(weights: torch.Tensor) -> torch.Tensor:
+    """A copy with subnormal floats (|w| < 1.2e-38) set to 0.
+
+    Why: weight decay drives the weights of dead ReLU units towards 0, and a trained
+    dynamics model holds thousands of subnormal weights. x86 CPUs multiply those ~10x
+    slower: measured here, a control step took 59 ms instead of 8 ms. Zeroing them changes
+    no prediction by more than ~1e-38 per weight.
+    """
+    tiny = torch.finfo(weights.dtype).tiny
+    return torch.where(weights.abs() < tiny, torch.zeros_like(weights), weights)
 
 
 def _dynamics_weights(dynamics: EnsembleDynamics, device: torch.device):
@@ -250,8 +262,8 @@ def _dynamics_weights(dynamics: EnsembleDynamics, device: torch.device):
     others = [type(module) for module in dynamics.net if not isinstance(module, EnsembleLinear)]
     if others != [torch.nn.ReLU] * (len(linears) - 1):
         raise ValueError("Imagination expects EnsembleDynamics' EnsembleLinear/ReLU network")
-    layers = [(m.weight.detach().to(device, torch.float32).clone(), m.bias.detach().to(device, torch.float32).clone())
-              for m in linears]
+    layers = [(_flush_subnormal(m.weight.detach().to(device, torch.float32)),
+               _flush_subnormal(m.bias.detach().to(device, torch.float32))) for m in linears]
     weight, bias = layers[0]
     d = dynamics.state_dim
     state_mean, state_std = _stats(dynamics.state_normalizer, device)

@@ -20,6 +20,9 @@ planners small, testable on toy scores, and lets the same score drive three opti
 - `CEM` and `MPPI`: refinements the paper names but never measured, warm-started from a nominal
   sequence (the BC policy's) and from the previous step's plan shifted by one step.
 
+`CrossDomainMPC` is the agent that puts it together (BC proposal, learned dynamics, decoder,
+planner), on the fast path of `cdpc.imagination`; `make_planner` builds a planner by name.
+
 Everything is batched in torch: the only Python loops are over optimiser iterations (and, in
 `closed_loop_proposal`, over the h time steps). Tensors live on the nominal's device; every
 planner owns a seeded torch.Generator so a seed fixes its plans.
@@ -31,6 +34,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 import torch
+
+from cdpc.imagination import Imagination
 
 ScoreFn = Callable[[torch.Tensor], torch.Tensor]
 """Scores a batch of action sequences: [N, h, a] -> [N], higher is better."""
@@ -416,8 +421,6 @@ class CrossDomainMPC:
 
     def __init__(self, planner: Planner, bc, dynamics, decoder, source_reward: Callable, source_action_dim: int,
                  *, noise_std: float = 0.01, noise_on: str = "first", gamma: float = 1.0):
-        from cdpc.imagination import Imagination
-
         if noise_on not in ("first", "all"):
             raise ValueError(f"noise_on must be 'first' or 'all', got {noise_on!r}")
         if noise_std < 0:

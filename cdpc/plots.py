@@ -236,15 +236,21 @@ def plot_decoder_training(log: pd.DataFrame, accuracy: pd.DataFrame, title: str)
 
 
 METHOD_LABELS = {
-    "cdpc": "CDPC", "cdpc_no_pref": "CDPC w/o L_pref", "untrained_decoder": "untrained decoder",
+    "cdpc": "CDPC (random shooting)", "cdpc_no_pref": "CDPC w/o L_pref", "untrained_decoder": "untrained decoder",
     "cdpc_cem": "CDPC + CEM", "cdpc_mppi": "CDPC + MPPI", "bc": "BC", "expert": "target expert",
-    "random": "uniform random", "zero_action": "zero action",
+    "random": "uniform random", "zero_action": "zero action", "bc_top_10": "BC-top-10%", "bc_top_20": "BC-top-20%",
+    "bc_top_50": "BC-top-50%", "sac_off_tr": "SAC-Off-TR", "sac_off_rm": "SAC-Off-RM",
 }
 METHOD_COLORS = {
     "cdpc": PALETTE["CDPC"], "cdpc_no_pref": "#D55E00", "untrained_decoder": "#BBBBBB", "cdpc_cem": "#009E73",
     "cdpc_mppi": "#CC79A7", "bc": PALETTE["BC"], "expert": PALETTE["expert"], "random": "#E69F00",
-    "zero_action": "#56B4E9",
+    "zero_action": "#56B4E9", "bc_top_10": "#AAAAAA", "bc_top_20": "#888888", "bc_top_50": "#666666",
+    "sac_off_tr": PALETTE["SAC-Off-TR"], "sac_off_rm": PALETTE["SAC-Off-RM"],
 }
+
+
+REFERENCE_STYLES = {"expert": ("#000000", "--"), "BC": (PALETTE["BC"], ":"), "chance": ("#888888", ":"),
+                    "zero action": ("#56B4E9", "-.")}
 
 
 def mean_and_interval(values: np.ndarray) -> tuple[float, float, float]:
@@ -273,9 +279,8 @@ def plot_decoder_curve(curve: pd.DataFrame, reference: dict[str, float], title: 
         color = METHOD_COLORS.get(method)
         ax.plot(iterations, mean, marker="o", ms=3, color=color, label=METHOD_LABELS.get(method, method))
         ax.fill_between(iterations, low, high, color=color, alpha=0.2, lw=0)
-    styles = {"expert": ("#000000", "--"), "BC": (PALETTE["BC"], ":"), "chance": ("#888888", ":")}
     for name, level in reference.items():
-        color, style = styles.get(name, ("#888888", "-."))
+        color, style = REFERENCE_STYLES.get(name, ("#888888", "-."))
         ax.axhline(level, color=color, ls=style, lw=1, label=name)
     ax.set_xlabel("decoder training iterations")
     ax.set_ylabel(ylabel)
@@ -295,11 +300,38 @@ def plot_method_bars(summary: pd.DataFrame, title: str, ylabel: str,
     ax.errorbar(x, summary["mean"], yerr=[summary["mean"] - summary["low"], summary["high"] - summary["mean"]],
                 fmt="none", ecolor="#222222", capsize=3, lw=1)
     for name, level in (reference or {}).items():
-        ax.axhline(level, color="#444444", ls="--", lw=1, label=name)
+        color, style = REFERENCE_STYLES.get(name, ("#444444", "-."))
+        ax.axhline(level, color=color, ls=style, lw=1, label=name)
     if reference:
         ax.legend(fontsize="small")
     ax.set_xticks(x, [METHOD_LABELS.get(m, m) for m in summary["method"]], rotation=30, ha="right")
     ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    fig.tight_layout()
+    return fig
+
+
+def plot_method_intervals(summary: pd.DataFrame, title: str, xlabel: str,
+                          reference: dict[str, float] | None = None) -> plt.Figure:
+    """Each method's mean (dot) and 95% interval (line), one row per method, best on top.
+
+    summary: method, mean, low, high. Returns are negative on Reacher, so dots read better
+    than bars hanging from 0; `reference` adds vertical lines (e.g. the expert's level).
+    """
+    summary = summary.sort_values("mean")
+    fig, ax = plt.subplots(figsize=(6.0, 0.32 * len(summary) + 1.3))
+    y = np.arange(len(summary))
+    for row, (method, mean, low, high) in enumerate(summary[["method", "mean", "low", "high"]].itertuples(index=False)):
+        color = METHOD_COLORS.get(method, "#777777")
+        ax.plot([low, high], [row, row], color=color, lw=2.5, solid_capstyle="butt")
+        ax.plot(mean, row, "o", color=color, ms=5)
+    for name, level in (reference or {}).items():
+        color, style = REFERENCE_STYLES.get(name, ("#444444", "-."))
+        ax.axvline(level, color=color, ls=style, lw=1, label=name)
+    if reference:
+        ax.legend(fontsize="small", loc="lower left")
+    ax.set_yticks(y, [METHOD_LABELS.get(m, m) for m in summary["method"]])
+    ax.set_xlabel(xlabel)
     ax.set_title(title)
     fig.tight_layout()
     return fig

@@ -108,6 +108,12 @@ def _evaluate_parameters(params: config.Params, item: str | None) -> dict:
             "max_episode_steps": params.data.max_episode_steps}
 
 
+def _baseline_parameters(params: config.Params, item: str | None) -> dict:
+    return {**_split_run(item), "baselines": config.section_dict(params, "baselines"),
+            "sac": dataclasses.asdict(params.experts.sac), "episodes": params.evaluation.episodes,
+            "max_episode_steps": params.data.max_episode_steps}
+
+
 def _figures_parameters(params: config.Params, task: str | None) -> dict:
     return {"task": task, "seeds": list(params.study.seeds)}
 
@@ -121,6 +127,7 @@ STAGES: dict[str, Stage] = {
     "models": Stage("notebooks/target_models.py", _models_parameters, items=_runs),
     "decoder": Stage("notebooks/decoder.py", _decoder_parameters, items=_decoder_runs),
     "evaluate": Stage("notebooks/evaluate.py", _evaluate_parameters, items=_runs),
+    "baselines": Stage("notebooks/baselines.py", _baseline_parameters, items=_runs),
     "cdpc_figures": Stage("notebooks/cdpc_figures.py", _figures_parameters,
                           items=lambda params: list(params.study.tasks)),
 }

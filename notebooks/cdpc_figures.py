@@ -14,8 +14,8 @@
 # %% [markdown]
 # # CDPC's results for one task, over seeds: Fig. 6, 7, 8 and the planners compared
 #
-# Everything here is redrawn from the per-seed metrics of the `evaluate` stage
-# (`metrics/cdpc/<task>/seed<k>/`): no model runs in this notebook.
+# Everything here is redrawn from the per-seed metrics of the `evaluate` and `baselines`
+# stages (`metrics/cdpc/<task>/seed<k>/`): no model runs in this notebook.
 #
 # Intervals: final returns get rliable's stratified-bootstrap 95% interval (strata: the
 # evaluation episodes, which share their initial states across methods and seeds; seeds
@@ -41,7 +41,15 @@ config.validate_section("study", {"tasks": [task], "seeds": seeds})
 files = TaskFiles(project_root(), task)
 plots.apply_style()
 
-returns = pd.concat([pd.read_csv(files.metrics(s) / "returns.csv").assign(seed=s) for s in seeds])
+def seed_returns(seed: int) -> pd.DataFrame:
+    """Per-episode returns of CDPC and the references, and of the baselines where they ran."""
+    frames = [pd.read_csv(files.metrics(seed) / "returns.csv")]
+    if (files.metrics(seed) / "baseline_returns.csv").exists():
+        frames.append(pd.read_csv(files.metrics(seed) / "baseline_returns.csv"))
+    return pd.concat(frames).assign(seed=seed)
+
+
+returns = pd.concat([seed_returns(s) for s in seeds])
 curve = pd.concat([pd.read_csv(files.metrics(s) / "curve.csv").assign(seed=s) for s in seeds])
 per_seed = {s: json.loads((files.metrics(s) / "evaluation.json").read_text()) for s in seeds}
 methods = list(dict.fromkeys(returns["method"]))
@@ -60,7 +68,8 @@ for column in ("mean", "low", "high"):
     # the same with the zero action as 0: on Reacher random actions are a flattering floor
     summary[f"zero_normalized_{column}"] = evaluate.normalized_score(summary[column], zero_return, expert_return)
 accuracy = pd.DataFrame([{"method": m, "seed": s, "preference_accuracy": per_seed[s]["methods"][m]["preference_accuracy"]}
-                         for s in seeds for m in methods if "preference_accuracy" in per_seed[s]["methods"][m]])
+                         for s in seeds for m in methods
+                         if "preference_accuracy" in per_seed[s]["methods"].get(m, {})])
 accuracy_summary = pd.DataFrame([{"method": m, **dict(zip(("mean", "low", "high"),
                                                           plots.mean_and_interval(g["preference_accuracy"])))}
                                  for m, g in accuracy.groupby("method", sort=False)])
@@ -79,7 +88,14 @@ by_method = summary.set_index("method")
 checks = {f"cdpc_above_{other}": bool(by_method.loc["cdpc", "low"] > by_method.loc[other, "high"])
           for other in ("bc", "cdpc_no_pref", "untrained_decoder")}
 checks["cdpc_normalized_score_at_least_0.9"] = bool(by_method.loc["cdpc", "normalized_mean"] >= 0.9)
-checks
+
+# The same comparisons paired: every method ran the same initial states, so the per-episode
+# difference CDPC − other (bootstrapped the same way) removes the spread between initial states.
+paired = evaluate.interval_estimates({other: matrices["cdpc"] - matrices[other]
+                                      for other in ("bc", "cdpc_no_pref", "untrained_decoder")})
+paired_checks = {f"cdpc_paired_above_{row.method}": bool(row.low > 0) for row in paired.itertuples()}
+display(paired.round(3))
+checks, paired_checks
 
 # %% [markdown]
 # ## Fig. 6: decoder performance (validation return vs decoder training iterations)
@@ -115,11 +131,15 @@ plots.save(fig8b, files.figures / "fig8_preference_accuracy_curve")
 
 # %%
 planners = [m for m in ("cdpc", "cdpc_cem", "cdpc_mppi") if m in matrices]
-fig_planners = plots.plot_method_bars(summary[summary["method"].isin(planners)], f"{task}: planners",
-                                      "final true target return", reference={"BC": references["BC"],
-                                                                             "expert": expert_return})
+fig_planners = plots.plot_method_intervals(summary[summary["method"].isin(planners)], f"{task}: planners",
+                                           "final true target return",
+                                           reference={"BC": references["BC"], "expert": expert_return})
 plots.save(fig_planners, files.figures / "planners")
-fig_all = plots.plot_method_bars(summary, f"{task}: final return of every method", "final true target return")
+# uniform random actions (about −60 on Reacher, mostly control cost) would squash the scale
+others = summary[summary["method"] != "random"]
+fig_all = plots.plot_method_intervals(
+    others, f"{task}: final return of every method (uniform random: {random_return:.1f})",
+    "final true target return (mean, 95% interval)", reference={"expert": expert_return, "zero action": zero_return})
 plots.save(fig_all, files.figures / "final_returns")
 
 # %%
@@ -133,4 +153,7 @@ write_json(files.summary(".json"), {
     "preference_accuracy": {row.method: {"mean": row.mean, "low": row.low, "high": row.high}
                             for row in accuracy_summary.itertuples()},
     "targets": checks,
+    "paired_differences": {row.method: {"mean": row.mean, "low": row.low, "high": row.high}
+                           for row in paired.itertuples()},
+    "paired_targets": paired_checks,
 })

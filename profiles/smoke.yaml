@@ -37,6 +37,11 @@ mpc:
   samples: 8
   elites: 2
   iterations: 2
+baselines:
+  bc_iterations: 20
+  sac_gradient_steps: 20
+  reward_model_iterations: 10
+  reward_model_batch_pairs: 4
 evaluation:
   episodes: 2
   validation_episodes: 1

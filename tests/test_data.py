@@ -269,7 +269,8 @@ def test_zeroing_the_stored_rewards_after_labelling_changes_nothing_a_learner_co
         scores = fit_bradley_terry(labels.train(), view.n_episodes)
         arrays = [view.observations, view.actions, view.terminations, view.truncations, view.episode_lengths,
                   view.transitions.states, view.transitions.next_states]
-        return arrays, scores, top_fraction(scores, 0.2), win_rate_scores(labels.train(), view.n_episodes)
+        return (arrays, scores, top_fraction(scores, 0.2), win_rate_scores(labels.train(), view.n_episodes),
+                _trained_weights(view, labels, tmp_path / f"learners{len(list(tmp_path.glob('learners*')))}"))
 
     before = what_a_reward_free_learner_computes()
     zeroed = [dataclasses.replace(e, rewards=np.zeros_like(e.rewards)) for e in episodes]
@@ -279,14 +280,35 @@ def test_zeroing_the_stored_rewards_after_labelling_changes_nothing_a_learner_co
 
     for a, b in zip(before[0], after[0]):
         assert a.dtype == b.dtype and a.tobytes() == b.tobytes()
-    for a, b in zip(before[1:], after[1:]):
+    for a, b in zip(before[1:4], after[1:4]):
         assert a.tobytes() == b.tobytes()
+    assert before[4] == after[4]  # the decoder, dynamics and BC weights, bit for bit
 
     # Editing the rewards in place, behind the writer's back, is caught as tampering.
     with h5py.File(path / "data" / "main_data.hdf5", "r+") as file:
         file["episode_0/rewards"][:] = 1.0
     with pytest.raises(DatasetCorruptError, match="altered"):
         load_learner_dataset(path)
+
+
+def _trained_weights(view, labels, folder) -> list[bytes]:
+    """A few steps of every CDPC learner on the learner's view: decoder, dynamics, BC."""
+    import torch
+
+    from cdpc.decoder_training import DecoderSettings, SourceSide, train_decoder
+    from cdpc.envs.source_rewards import reacher_reward
+    from cdpc.models import BCPolicy, EnsembleDynamics, Normalizer, StateDecoder, train_bc, train_dynamics
+
+    side = SourceSide(reward=reacher_reward, policy=lambda s, g: torch.zeros(len(s), 2), step=lambda s, a: s,
+                      state_dim=10, action_dim=2, state_normalizer=Normalizer(10))
+    settings = DecoderSettings(iterations=3, batch_pairs=4, dcc_transitions=16, checkpoint_every=3, hidden=8)
+    decoder = StateDecoder.load(train_decoder(view, labels.train(), side, settings, folder, seed=0, progress=False))
+    torch.manual_seed(0)
+    dynamics = EnsembleDynamics(view.observations.shape[1], view.actions.shape[1], members=2, hidden=8, layers=1)
+    train_dynamics(dynamics, view.transitions, iterations=3, batch_size=8, seed=0, progress=False)
+    bc = BCPolicy(view.observations.shape[1], view.actions.shape[1])
+    train_bc(bc, view.transitions.states, view.transitions.actions, iterations=3, batch_size=8, seed=0, progress=False)
+    return [p.detach().numpy().tobytes() for model in (decoder, dynamics, bc) for p in model.parameters()]
 
 
 # Code that may read true target rewards (DESIGN.md §4: the teacher, the *-TR baselines,

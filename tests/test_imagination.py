@@ -202,3 +202,12 @@ def test_cuda_equals_cpu():
     actual = make_imagination(cuda_models, sizes).closed_loop(state.cuda(), noise.cuda())
     for x, y in zip(actual, expected):
         torch.testing.assert_close(x.cpu(), y, rtol=1e-4, atol=1e-4)
+
+
+def test_subnormal_weights_are_flushed_to_zero():
+    """Trained dynamics hold subnormal weights (weight decay on dead units), ~10x slower on x86."""
+    from cdpc.imagination import _flush_subnormal
+
+    tiny = torch.finfo(torch.float32).tiny
+    weights = torch.tensor([tiny / 4, -tiny / 8, tiny, -0.5, 0.0, 3.0])
+    assert _flush_subnormal(weights).tolist() == [0.0, 0.0, tiny, -0.5, 0.0, 3.0]

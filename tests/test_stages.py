@@ -24,7 +24,7 @@ METRIC_TYPES = {
 CORE_STAGES = ("gridworld", "expert_source@Reacher-obsreward-v0", "expert_target@Reacher-3joints-v0",
                "data_target@Reacher-3joints-v0", "data_source@Reacher-obsreward-v0")
 CDPC_STAGES = ("models@reacher-3joints-0", "decoder@reacher-3joints-0-cdpc", "decoder@reacher-3joints-0-no_pref",
-               "evaluate@reacher-3joints-0", "cdpc_figures@reacher-3joints")
+               "evaluate@reacher-3joints-0", "baselines@reacher-3joints-0", "cdpc_figures@reacher-3joints")
 
 
 def _parameters_cell(notebook: str) -> dict:
@@ -102,7 +102,8 @@ def test_dvc_repro_is_incremental(project_copy):
         assert (project / "figures" / "cdpc" / "reacher-3joints" / f"{fig}.png").stat().st_size > 1000, fig
     summary = json.loads((project / "metrics" / "cdpc_summary" / "reacher-3joints.json").read_text())
     assert set(summary["methods"]) >= {"cdpc", "cdpc_no_pref", "untrained_decoder", "bc", "expert", "random",
-                                       "zero_action", "cdpc_cem", "cdpc_mppi"}
+                                       "zero_action", "cdpc_cem", "cdpc_mppi", "bc_top_10", "bc_top_20", "bc_top_50",
+                                       "sac_off_tr", "sac_off_rm"}
     assert set(summary["targets"]) == {"cdpc_above_bc", "cdpc_above_cdpc_no_pref", "cdpc_above_untrained_decoder",
                                        "cdpc_normalized_score_at_least_0.9"}
     second = _dvc(project, "repro")

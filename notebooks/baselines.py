@@ -1,0 +1,134 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#   kernelspec:
+#     display_name: Python (cdpc)
+#     language: python
+#     name: cdpc
+# ---
+
+# %% [markdown]
+# # Baselines that learn a target policy from D_tar itself
+#
+# Three of the paper's baselines never leave the target domain; each is measured by the same
+# protocol as CDPC (`cdpc.evaluate`: the same evaluation episodes and initial states):
+#
+# | baseline | what it learns from | target information |
+# |---|---|---|
+# | **BC-top-X%** (X ∈ `bc_fractions`) | behaviour cloning of the best X% of D_tar's episodes, ranked by the Bradley–Terry fit to the labels | preferences |
+# | **SAC-Off-TR** | offline SAC on D_tar with the **true** target rewards | true reward |
+# | **SAC-Off-RM** | offline SAC on D_tar with a reward model learned from the labels (Bradley–Terry over summed predicted rewards) | preferences |
+#
+# Offline SAC here is plain SAC trained from a fixed replay buffer, without any conservatism,
+# as the baseline is named; it may overestimate actions D_tar never tried.
+
+# %% tags=["parameters"]
+task = "reacher-3joints"
+seed = 0
+baselines = {"bc_fractions": [0.1, 0.2, 0.5], "bc_iterations": 5000, "sac_gradient_steps": 10000,
+             "reward_model_iterations": 2000, "reward_model_batch_pairs": 32}
+sac = {"batch_size": 128, "learning_rate": 0.0003, "net_arch": [256, 256], "buffer_size": 100000,
+       "learning_starts": 1000, "gamma": 0.99, "tau": 0.005, "train_freq": 1, "gradient_steps": 1}
+episodes = 20  # evaluation.episodes: the evaluation episodes of every method
+max_episode_steps = 0
+
+# %%
+import numpy as np
+import pandas as pd
+import torch
+from IPython.display import display
+
+from cdpc import config, data as datasets, evaluate, experts, plots
+from cdpc.baselines import predicted_rewards, train_offline_sac, train_reward_model, true_reward_transitions
+from cdpc.envs import make_env, pair
+from cdpc.io import write_json, write_text
+from cdpc.models import BCPolicy, Normalizer, train_bc
+from cdpc.paths import project_root
+from cdpc.study import TaskFiles
+from cdpc.threads import torch_threads
+
+settings = config.validate_section("baselines", baselines)
+config.validate_section("experts", {"sac": sac}, partial=True)
+config.validate_section("evaluation", {"episodes": episodes}, partial=True)
+config.validate_section("data", {"max_episode_steps": max_episode_steps}, partial=True)
+config.validate_section("study", {"tasks": [task], "seeds": [seed]})
+files = TaskFiles(project_root(), task)
+domains = pair(task)
+out = files.run(seed) / "baselines"
+out.mkdir(parents=True, exist_ok=True)
+plots.apply_style()
+
+target = datasets.load_learner_dataset(files.target_dataset)  # the learners' view: no rewards
+labels = datasets.PreferenceLabels.load(files.preferences)
+env = make_env(domains.target_id)
+low, high = env.action_space.low, env.action_space.high
+env.close()
+policies = {}
+
+# %% [markdown]
+# ## BC-top-X%
+
+# %%
+ranking = datasets.fit_bradley_terry(labels.train(), target.n_episodes)
+with torch_threads(1):
+    for fraction in settings.bc_fractions:
+        rows = np.isin(target.transitions.episode_index, datasets.top_fraction(ranking, fraction))
+        torch.manual_seed(seed * 1000 + 10)
+        bc = BCPolicy(target.observations.shape[1], target.actions.shape[1], low=low, high=high,
+                      state_normalizer=Normalizer.from_data(target.transitions.states[rows]))
+        train_bc(bc, target.transitions.states[rows], target.transitions.actions[rows],
+                 iterations=settings.bc_iterations, batch_size=sac["batch_size"], seed=seed * 1000 + 10)
+        bc.save(out / f"bc_top_{round(100 * fraction)}.pt")
+        policies[f"bc_top_{round(100 * fraction)}"] = bc.act
+
+# %% [markdown]
+# ## SAC-Off-RM: a reward model from the preferences, then offline SAC on its rewards
+
+# %%
+with torch_threads(1):
+    reward_model, reward_losses = train_reward_model(target, labels.train(), iterations=settings.reward_model_iterations,
+                                                     batch_pairs=settings.reward_model_batch_pairs, seed=seed)
+    reward_model.save(out / "reward_model.pt")
+    learned_rewards = predicted_rewards(reward_model, target.transitions)
+    sac_rm = train_offline_sac(domains.target_id, target.transitions, learned_rewards,
+                               gradient_steps=settings.sac_gradient_steps,
+                               sac=experts.SACSettings.from_dict(sac), seed=seed)
+sac_rm.save(out / "sac_off_rm.zip")
+policies["sac_off_rm"] = experts.expert_policy(sac_rm, deterministic=True)
+
+# %% [markdown]
+# ## SAC-Off-TR: the same with the true target rewards (a privileged baseline)
+
+# %%
+with torch_threads(1):
+    sac_tr = train_offline_sac(domains.target_id, target.transitions, true_reward_transitions(files.target_dataset),
+                               gradient_steps=settings.sac_gradient_steps,
+                               sac=experts.SACSettings.from_dict(sac), seed=seed)
+sac_tr.save(out / "sac_off_tr.zip")
+policies["sac_off_tr"] = experts.expert_policy(sac_tr, deterministic=True)
+
+# %% [markdown]
+# ## Final returns (the evaluation episodes of CDPC)
+
+# %%
+with torch_threads(1):
+    returns = {name: evaluate.episode_returns(policy, domains.target_id, episodes,
+                                              max_episode_steps=max_episode_steps, label=name)
+               for name, policy in policies.items()}
+display(pd.DataFrame([{"method": m, "return_mean": r.mean(), "return_std": r.std()} for m, r in returns.items()]))
+
+# %%
+metrics_dir = files.metrics(seed)
+metrics_dir.mkdir(parents=True, exist_ok=True)
+per_episode = pd.DataFrame([{"method": m, "episode": i, "return": float(v)} for m, r in returns.items()
+                            for i, v in enumerate(r)])
+write_text(metrics_dir / "baseline_returns.csv", per_episode.to_csv(index=False))
+write_json(metrics_dir / "baselines.json", {
+    "task": task, "seed": seed, "episodes": episodes,
+    "reward_model_final_loss": float(np.mean(reward_losses[-50:])),
+    "methods": {m: {"return_mean": float(r.mean()), "return_std": float(r.std())} for m, r in returns.items()},
+})
