@@ -101,7 +101,9 @@ checks, paired_checks
 # ## Fig. 6: decoder performance (validation return vs decoder training iterations)
 
 # %%
-references = {"expert": expert_return, "BC": by_method.loc["bc", "mean"]}
+# the curves run on the validation episodes: so do their reference levels
+references = {name: float(np.mean([per_seed[s]["validation_references"][key] for s in seeds]))
+              for name, key in (("expert", "expert"), ("BC", "bc"))}
 fig6 = plots.plot_decoder_curve(curve, references, methods=["cdpc"], title=f"{task}: decoder performance")
 files.figures.mkdir(parents=True, exist_ok=True)
 plots.save(fig6, files.figures / "fig6_decoder_performance")
@@ -133,7 +135,7 @@ plots.save(fig8b, files.figures / "fig8_preference_accuracy_curve")
 planners = [m for m in ("cdpc", "cdpc_cem", "cdpc_mppi") if m in matrices]
 fig_planners = plots.plot_method_intervals(summary[summary["method"].isin(planners)], f"{task}: planners",
                                            "final true target return",
-                                           reference={"BC": references["BC"], "expert": expert_return})
+                                           reference={"BC": by_method.loc["bc", "mean"], "expert": expert_return})
 plots.save(fig_planners, files.figures / "planners")
 # uniform random actions (about −60 on Reacher, mostly control cost) would squash the scale
 others = summary[summary["method"] != "random"]

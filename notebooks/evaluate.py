@@ -138,10 +138,13 @@ with torch_threads(1):
             rows.append({"method": name, "iteration": iteration, "return_mean": validation.mean(),
                          "preference_accuracy": evaluate.preference_accuracy(
                              decoder, episodes, heldout, domains.source_reward, domains.source_act_dim, gamma)})
+    # the curve's reference levels, on the same validation episodes
+    validation_references = {name: float(returns_of(policies[name], f"{name} (validation)", validation=True).mean())
+                             for name in ("expert", "bc")}
 curve = pd.DataFrame(rows)
-fig = plots.plot_decoder_curve(curve.assign(seed=seed), reference={"expert": returns["expert"].mean(),
-                                                                    "BC": returns["bc"].mean()},
-                               title=f"{task}: decoder performance (seed {seed})")
+fig = plots.plot_decoder_curve(curve.assign(seed=seed), reference={"expert": validation_references["expert"],
+                                                                    "BC": validation_references["bc"]},
+                               title=f"{task}: decoder performance (seed {seed}, validation episodes)")
 
 # %%
 out = files.metrics(seed)
@@ -151,6 +154,7 @@ per_episode = pd.DataFrame([{"method": m, "episode": i, "return": float(v)} for 
 write_text(out / "returns.csv", per_episode.to_csv(index=False))
 write_text(out / "curve.csv", curve.to_csv(index=False))
 metrics = {"task": task, "seed": seed, "episodes": eval_settings.episodes,
+           "validation_episodes": eval_settings.validation_episodes, "validation_references": validation_references,
            "methods": {m: {"return_mean": float(r.mean()), "return_std": float(r.std()),
                            "normalized_score": float(evaluate.normalized_score(r.mean(), returns["random"].mean(),
                                                                                 returns["expert"].mean())),

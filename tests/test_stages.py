@@ -118,7 +118,7 @@ def test_dvc_repro_is_incremental(project_copy):
     assert "Running stage 'evaluate@reacher-3joints-0'" in rerun and "Running stage 'cdpc_figures@reacher-3joints'" in rerun
     assert rerun.count("Running stage") == 2
     # ...a gridworld param reruns the gridworld only...
-    text = text.replace("samples: 8", "samples: 9").replace("steps: 20", "steps: 21")
+    text = text.replace("samples: 8", "samples: 9").replace("n_inits: 2\n", "n_inits: 3\n")
     (project / "params.yaml").write_text(text)
     rerun = _dvc(project, "repro")
     assert "Running stage 'gridworld'" in rerun and rerun.count("Running stage") == 1
