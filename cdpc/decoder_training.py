@@ -137,12 +137,11 @@ class PaddedEpisodes:
     def __init__(self, dataset: TargetDataset):
         lengths = np.asarray(dataset.episode_lengths)
         t_max = int(lengths.max())
-        padded = np.empty((dataset.n_episodes, t_max + 1, dataset.observations.shape[1]), dtype=np.float32)
-        for i, episode in enumerate(dataset.episodes()):
-            n = len(episode.actions)
-            padded[i, : n + 1] = episode.observations
-            padded[i, n + 1:] = episode.observations[-1]
-        self.observations = torch.from_numpy(padded)
+        # episode i's observations start at row episode_starts[i] + i of the flat layout;
+        # steps past its end point at its last observation
+        first = dataset.episode_starts + np.arange(dataset.n_episodes)
+        rows = first[:, None] + np.minimum(np.arange(t_max + 1)[None, :], lengths[:, None])
+        self.observations = torch.as_tensor(dataset.observations[rows], dtype=torch.float32)
         self.lengths = torch.as_tensor(lengths.copy())
         self.mask = torch.arange(t_max)[None, :] < self.lengths[:, None]
 
@@ -251,7 +250,7 @@ def train_decoder(dataset: TargetDataset, labels: PreferenceLabels, source: Sour
         now, after = decoded[b, t], decoded[b, t + 1]
         source_actions = source.policy(now.detach(), generator)
         if settings.dcc_form == "simulator":
-            dcc = _simulator_dcc(now, after, source_actions, source.step)
+            dcc = losses.dcc_loss_simulator(now, after, source_actions, source.step)
         else:
             dcc = losses.dcc_loss_model(now, after, source_actions, source.step)
 
@@ -281,21 +280,6 @@ def train_decoder(dataset: TargetDataset, labels: PreferenceLabels, source: Sour
     encoder.eval().save(out_dir / "encoder.pt")
     _write_log(out_dir / LOG_FILE, log)
     return final
-
-
-def _simulator_dcc(now: torch.Tensor, after: torch.Tensor, actions: torch.Tensor, step: Callable) -> torch.Tensor:
-    """losses.dcc_loss_simulator, dropping decoded states the simulator cannot step.
-
-    A badly decoded state (early in training) can make MuJoCo diverge; those rows carry no
-    information about the correspondence, so they are left out rather than poisoning the mean.
-    """
-    with torch.no_grad():
-        simulated = torch.as_tensor(step(now.detach(), actions.detach()), dtype=after.dtype)
-    finite = torch.isfinite(simulated).all(-1)
-    if not finite.any():
-        return after.sum() * 0.0
-    return losses.dcc_loss_simulator(now[finite], after[finite], actions[finite],
-                                     lambda states, _: simulated[finite])
 
 
 def _read_state(out_dir: Path, run_id: dict) -> dict | None:

@@ -67,11 +67,16 @@ def dcc_loss_simulator(decoded: Tensor, decoded_next: Tensor, source_actions: Te
     simulate(states, actions) -> next states (cdpc.envs.simulate.simulate). The simulated
     next state is a constant: the simulator is not differentiable, so the gradient reaches
     the decoder through φ⁻¹(s′) only (as in the authors' code).
+    Rows the simulator could not step (a non-finite next state: a badly decoded state early
+    in training can make MuJoCo diverge) carry no information and are left out of the mean.
     """
     with torch.no_grad():
         simulated = torch.as_tensor(simulate(decoded.detach(), source_actions.detach()),
                                     dtype=decoded_next.dtype, device=decoded_next.device)
-    return ((simulated - decoded_next) ** 2).sum(-1).mean()
+    finite = torch.isfinite(simulated).all(-1)
+    if not finite.any():
+        return decoded_next.sum() * 0.0
+    return ((simulated[finite] - decoded_next[finite]) ** 2).sum(-1).mean()
 
 
 def dcc_loss_model(decoded: Tensor, decoded_next: Tensor, source_actions: Tensor, source_dynamics: Callable) -> Tensor:

@@ -46,12 +46,10 @@ plots.apply_style()
 # %%
 expert = experts.load_expert(root / "data" / "experts" / env / "expert.zip")
 policy = experts.expert_policy(expert, deterministic=False, seed=seed)
-# max_episode_steps > 0 shortens episodes (a smoke-scale shortcut for 1000-step envs)
-env_kwargs = {"max_episode_steps": max_episode_steps} if max_episode_steps else None
 episodes = datasets.collect_episodes(env_id, policy, transitions=transitions, expert_ratio=expert_ratio, seed=seed,
-                                     env_kwargs=env_kwargs)
-metadata = {"domain": "source", "params": {"transitions": transitions, "expert_ratio": expert_ratio, "seed": seed,
-                                                **({"max_episode_steps": max_episode_steps} if max_episode_steps else {})}}
+                                     max_episode_steps=max_episode_steps)
+metadata = {"domain": "source",
+            "params": datasets.collection_params(transitions, expert_ratio, seed, max_episode_steps)}
 datasets.write_dataset(out / "episodes", episodes, env_id=env_id, metadata=metadata)
 source_data = datasets.load_source_dataset(out / "episodes", expected_metadata=metadata)
 by_behaviour = pd.DataFrame({"return": source_data.returns, "behaviour": source_data.behaviour})

@@ -63,12 +63,10 @@ plots.apply_style()
 # %%
 expert = experts.load_expert(root / "data" / "experts" / env / "expert.zip")
 policy = experts.expert_policy(expert, deterministic=False, seed=seed)
-# max_episode_steps > 0 shortens episodes (a smoke-scale shortcut for 1000-step envs)
-env_kwargs = {"max_episode_steps": max_episode_steps} if max_episode_steps else None
 episodes = datasets.collect_episodes(env_id, policy, transitions=transitions, expert_ratio=expert_ratio, seed=seed,
-                                     env_kwargs=env_kwargs)
-metadata = {"domain": "target", "params": {"transitions": transitions, "expert_ratio": expert_ratio, "seed": seed,
-                                                **({"max_episode_steps": max_episode_steps} if max_episode_steps else {})}}
+                                     max_episode_steps=max_episode_steps)
+metadata = {"domain": "target",
+            "params": datasets.collection_params(transitions, expert_ratio, seed, max_episode_steps)}
 datasets.write_dataset(out / "episodes", episodes, env_id=env_id, metadata=metadata)
 share = datasets.expert_share(episodes)
 print(f"{len(episodes)} episodes, {sum(e.length for e in episodes)} transitions; expert share {share}")

@@ -101,3 +101,15 @@ def test_total_loss_and_the_ablation_without_preferences():
     assert losses.total_loss(pref, dcc, rec, use_preferences=False).item() == pytest.approx(0.1 * 2 + 0.3 * 3)
     with pytest.raises(ValueError, match="beta"):
         losses.total_loss(pref, dcc, rec, beta_dcc=-1)
+
+
+def test_dcc_simulator_drops_rows_the_simulator_could_not_step():
+    decoded_next = torch.tensor([[1.0, 1.0], [5.0, 5.0], [2.0, 0.0]], requires_grad=True)
+    simulated = torch.tensor([[0.0, 1.0], [float("nan"), 0.0], [2.0, 2.0]])
+    loss = losses.dcc_loss_simulator(torch.zeros(3, 2), decoded_next, torch.zeros(3, 1), lambda s, a: simulated)
+    assert loss.item() == pytest.approx((1.0 + 4.0) / 2)  # the NaN row is left out of the mean
+    loss.backward()
+    assert decoded_next.grad[1].abs().sum() == 0
+    nothing = losses.dcc_loss_simulator(torch.zeros(1, 2), decoded_next[:1], torch.zeros(1, 1),
+                                        lambda s, a: torch.full((1, 2), float("inf")))
+    assert nothing.item() == 0.0

@@ -11,7 +11,7 @@ Modules, in the order data flows:
 """
 
 from cdpc.data.arrays import EpisodeArrays, EpisodeSteps, Transitions
-from cdpc.data.collect import Episode, collect_episodes, expert_share
+from cdpc.data.collect import Episode, collect_episodes, collection_params, expert_share
 from cdpc.data.firewall import TargetDataset, load_learner_dataset, read_behaviour, read_true_rewards, true_returns
 from cdpc.data.preferences import TEACHERS, PreferenceLabels, PreferenceSettings, make_preferences
 from cdpc.data.ranking import fit_bradley_terry, top_fraction, win_rate_scores
@@ -27,7 +27,7 @@ from cdpc.data.store import (
 
 __all__ = [
     "EpisodeArrays", "EpisodeSteps", "Transitions",
-    "Episode", "collect_episodes", "expert_share",
+    "Episode", "collect_episodes", "collection_params", "expert_share",
     "TargetDataset", "load_learner_dataset", "read_behaviour", "read_true_rewards", "true_returns",
     "TEACHERS", "PreferenceLabels", "PreferenceSettings", "make_preferences",
     "fit_bradley_terry", "top_fraction", "win_rate_scores",

@@ -82,6 +82,12 @@ def default_reset_seed_base(seed: int) -> int:
     return int(np.random.SeedSequence([seed, 0xDA7A]).generate_state(1)[0] % (2**31 - 2**20))
 
 
+def collection_params(transitions: int, expert_ratio: float, seed: int, max_episode_steps: int = 0) -> dict:
+    """What made a dataset, for its metadata (an episode cap only when there is one)."""
+    params = {"transitions": transitions, "expert_ratio": expert_ratio, "seed": seed}
+    return {**params, "max_episode_steps": max_episode_steps} if max_episode_steps else params
+
+
 def collect_episodes(
     env_id: str,
     policy: Policy | None,
@@ -92,6 +98,7 @@ def collect_episodes(
     reset_seed_base: int | None = None,
     progress: bool = True,
     env_kwargs: dict | None = None,
+    max_episode_steps: int = 0,
 ) -> list[Episode]:
     """Collect exactly `transitions` transitions in `env_id`; deterministic for a seed.
 
@@ -99,6 +106,7 @@ def collect_episodes(
     Random episodes sample `env.action_space` with its own generator seeded from `seed`.
     The last episode is cut when the budget is reached and its final step marked truncated.
     Episode k is reset with seed `reset_seed_base + k` (default: derived from `seed`).
+    max_episode_steps > 0 caps every episode (a smoke-scale shortcut for 1000-step envs).
     """
     if not isinstance(transitions, (int, np.integer)) or transitions < 1:
         raise ValueError(f"transitions must be a positive integer, got {transitions!r}")
@@ -113,6 +121,8 @@ def collect_episodes(
     # does not change the random actions a given random episode would take.
     behaviour_stream, action_stream = np.random.SeedSequence(seed).spawn(2)
     behaviour_rng = np.random.default_rng(behaviour_stream)
+    if max_episode_steps:
+        env_kwargs = {**(env_kwargs or {}), "max_episode_steps": max_episode_steps}
     env = make_env(env_id, **(env_kwargs or {}))
     env.action_space.seed(int(action_stream.generate_state(1)[0]))
 
