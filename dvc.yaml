@@ -163,6 +163,7 @@ stages:
     deps:
       - notebooks/decoder.py
       - cdpc/decoder_training.py
+      - cdpc/resume.py
       - cdpc/losses.py
       - cdpc/models
       - cdpc/envs/simulate.py
@@ -188,6 +189,8 @@ stages:
     cmd: python -m cdpc.stage evaluate ${item.task}/${item.seed}
     deps:
       - notebooks/evaluate.py
+      - cdpc/protocol.py
+      - cdpc/decoder_training.py
       - cdpc/evaluate.py
       - cdpc/mpc.py
       - cdpc/imagination.py
@@ -226,7 +229,10 @@ stages:
     cmd: python -m cdpc.stage baselines ${item.task}/${item.seed}
     deps:
       - notebooks/baselines.py
-      - cdpc/baselines
+      - cdpc/baselines/__init__.py
+      - cdpc/baselines/offline_sac.py
+      - cdpc/baselines/reward_model.py
+      - cdpc/baselines/sac_off_tr.py
       - cdpc/models
       - cdpc/evaluate.py
       - cdpc/experts.py
@@ -245,6 +251,190 @@ stages:
           cache: false
       - metrics/cdpc/${item.task}/seed${item.seed}/baseline_returns.csv:
           cache: false
+
+  dcc:                # DCC: unsupervised correspondences (no reward, no preferences); pi_src through them
+    matrix:
+      task: ${study.tasks}
+      seed: ${study.seeds}
+    cmd: python -m cdpc.stage dcc ${item.task}/${item.seed}
+    deps: &correspondence_deps
+      - notebooks/correspondence.py
+      - cdpc/baselines/correspondence.py
+      - cdpc/baselines/dcc.py
+      - cdpc/baselines/cmd.py
+      - cdpc/resume.py
+      - cdpc/protocol.py
+      - cdpc/decoder_training.py
+      - cdpc/evaluate.py
+      - cdpc/mpc.py
+      - cdpc/imagination.py
+      - cdpc/models
+      - data/experts
+      - data/source
+      - data/target
+      - data/cdpc/${item.task}/seed${item.seed}/models
+    params:
+      - dcc
+      - mpc
+      - evaluation
+      - decoder.gamma
+      - data.max_episode_steps
+    outs:
+      - data/cdpc/${item.task}/seed${item.seed}/dcc:   # persist: resumes
+          persist: true
+      - data/notebooks/dcc/${item.task}/${item.seed}.ipynb
+    metrics:
+      - metrics/cdpc/${item.task}/seed${item.seed}/dcc.json:
+          cache: false
+      - metrics/cdpc/${item.task}/seed${item.seed}/dcc_returns.csv:
+          cache: false
+    plots:
+      - metrics/cdpc/${item.task}/seed${item.seed}/dcc_curve.csv:
+          cache: false
+          x: iteration
+          y: return_mean
+          title: "${item.task} seed ${item.seed}: planner with DCC's state map"
+          x_label: DCC training steps
+          y_label: average validation return
+
+  cmd:                # CMD (from its description): unsupervised correspondences; pi_src through them
+    matrix:
+      task: ${study.tasks}
+      seed: ${study.seeds}
+    cmd: python -m cdpc.stage cmd ${item.task}/${item.seed}
+    deps: *correspondence_deps
+    params:
+      - cmd
+      - mpc
+      - evaluation
+      - decoder.gamma
+      - data.max_episode_steps
+    outs:
+      - data/cdpc/${item.task}/seed${item.seed}/cmd:   # persist: resumes
+          persist: true
+      - data/notebooks/cmd/${item.task}/${item.seed}.ipynb
+    metrics:
+      - metrics/cdpc/${item.task}/seed${item.seed}/cmd.json:
+          cache: false
+      - metrics/cdpc/${item.task}/seed${item.seed}/cmd_returns.csv:
+          cache: false
+    plots:
+      - metrics/cdpc/${item.task}/seed${item.seed}/cmd_curve.csv:
+          cache: false
+          x: iteration
+          y: return_mean
+          title: "${item.task} seed ${item.seed}: planner with CMD's state map"
+          x_label: CMD training steps
+          y_label: average validation return
+
+  dcc_check:          # DCC and CMD where there is no CII: Reacher as its own target, coordinates permuted
+    cmd: python -m cdpc.stage dcc_check
+    deps:
+      - notebooks/dcc_check.py
+      - cdpc/baselines/correspondence.py
+      - cdpc/baselines/dcc.py
+      - cdpc/baselines/cmd.py
+      - cdpc/baselines/permuted.py
+      - cdpc/resume.py
+      - cdpc/models
+      - cdpc/data/collect.py
+      - cdpc/plots.py
+      - data/experts/Reacher-obsreward-v0
+    params:
+      - dcc_check
+      - dcc
+      - cmd
+    outs:
+      - data/dcc_check:   # persist: resumes
+          persist: true
+      - data/notebooks/dcc_check.ipynb
+      - figures/dcc_check:
+          cache: false
+          persist: true
+    metrics:
+      - metrics/dcc_check.json:
+          cache: false
+
+  cat_tr:             # CAT-TR: PPO in the target with the true reward through pi_src (privileged)
+    matrix:
+      task: ${study.tasks}
+      seed: ${study.seeds}
+    cmd: python -m cdpc.stage cat_tr ${item.task}/${item.seed}
+    deps:
+      - notebooks/cat_tr.py
+      - cdpc/baselines/cat.py
+      - cdpc/protocol.py
+      - cdpc/decoder_training.py
+      - cdpc/evaluate.py
+      - cdpc/mpc.py
+      - cdpc/imagination.py
+      - cdpc/models
+      - data/experts
+      - data/source
+      - data/target
+      - data/cdpc/${item.task}/seed${item.seed}/models
+    params:
+      - cat
+      - mpc
+      - evaluation
+      - decoder.gamma
+      - data.max_episode_steps
+    outs:
+      - data/cdpc/${item.task}/seed${item.seed}/cat_tr:   # persist: resumes
+          persist: true
+      - data/notebooks/cat_tr/${item.task}/${item.seed}.ipynb
+    metrics:
+      - metrics/cdpc/${item.task}/seed${item.seed}/cat_tr.json:
+          cache: false
+      - metrics/cdpc/${item.task}/seed${item.seed}/cat_tr_returns.csv:
+          cache: false
+    plots:
+      - metrics/cdpc/${item.task}/seed${item.seed}/cat_tr_curve.csv:
+          cache: false
+          x: iteration
+          y: return_mean
+          title: "${item.task} seed ${item.seed}: planner with CAT's state encoder"
+          x_label: PPO timesteps
+          y_label: average validation return
+
+  naive:              # App. B / Fig. 12: pi_src through CDPC's decoder and a preference-trained action encoder
+    matrix:
+      task: ${study.tasks}
+      seed: ${study.seeds}
+    cmd: python -m cdpc.stage naive ${item.task}/${item.seed}
+    deps:
+      - notebooks/naive_cdpc.py
+      - cdpc/baselines/naive.py
+      - cdpc/baselines/reward_model.py
+      - cdpc/resume.py
+      - cdpc/models
+      - cdpc/evaluate.py
+      - cdpc/experts.py
+      - data/source
+      - data/experts
+      - data/cdpc/${item.task}/seed${item.seed}/decoder_cdpc
+      - data/cdpc/${item.task}/seed${item.seed}/baselines
+    params:
+      - naive
+      - evaluation
+      - data.max_episode_steps
+    outs:
+      - data/cdpc/${item.task}/seed${item.seed}/naive:   # persist: resumes
+          persist: true
+      - data/notebooks/naive/${item.task}/${item.seed}.ipynb
+    metrics:
+      - metrics/cdpc/${item.task}/seed${item.seed}/naive.json:
+          cache: false
+      - metrics/cdpc/${item.task}/seed${item.seed}/naive_returns.csv:
+          cache: false
+    plots:
+      - metrics/cdpc/${item.task}/seed${item.seed}/naive_curve.csv:
+          cache: false
+          x: iteration
+          y: return_mean
+          title: "${item.task} seed ${item.seed}: naive CDPC (Fig. 12)"
+          x_label: action-encoder training iterations
+          y_label: average validation return
 
   cdpc_figures:       # Fig. 6, 7, 8 and the planners, aggregated over seeds
     foreach: ${study.tasks}

@@ -97,6 +97,53 @@ baselines:            # learned from D_tar alone (stage baselines@TASK-SEED); SA
   reward_model_iterations: 2000
   reward_model_batch_pairs: 32
 
+dcc:                  # DCC (stage dcc@TASK-SEED): unsupervised correspondences; the authors' settings
+  source_model_iterations: 5000
+  rounds: 3
+  steps_per_round: 7000
+  batch_size: 32
+  lr: 0.0001
+  adversarial_weight: 10.0
+  dynamics_weight: 100.0
+  action_cycle_weight: 30.0
+  checkpoint_every: 3500
+
+cmd:                  # CMD (stage cmd@TASK-SEED), from its description; DCC's settings, as many steps
+  source_model_iterations: 5000
+  steps: 42000
+  batch_size: 32
+  lr: 0.0001
+  adversarial_weight: 10.0
+  dynamics_weight: 100.0
+  action_cycle_weight: 30.0
+  checkpoint_every: 3500
+
+dcc_check:            # stage dcc_check: DCC and CMD where there is no CII (Reacher, coordinates permuted)
+  seed: 0
+  transitions: 20000
+  expert_ratio: 0.2
+  source_model_iterations: 3000
+  dcc_steps_per_round: 2000
+  cmd_steps: 12000
+  repair_steps: 4000
+  eval_episodes: 10
+
+cat:                  # CAT-TR (stage cat_tr@TASK-SEED): PPO with the TRUE target reward through pi_src
+  timesteps: 204800   # target interactions (CAT's code: 2e6; the paper profile's)
+  n_steps: 2048
+  n_epochs: 10
+  batch_size: 64
+  learning_rate: 0.0003
+  clip_range: 0.2
+  checkpoint_every: 20480
+
+naive:                # App. B / Fig. 12 (stage naive@TASK-SEED): pi_src through CDPC's decoder and an action
+  iterations: 1000    # encoder trained by preference consistency against the SAC-Off-RM reward model
+  batch_pairs: 32
+  lr: 0.001
+  checkpoint_every: 100
+  source_pairs: 5000
+
 evaluation:           # true target return on fresh initial states (never the data's)
   episodes: 20
   validation_episodes: 5

@@ -268,6 +268,74 @@ class BaselineParams:
 
 
 @dataclass(frozen=True)
+class DCCParams:
+    """DCC (stage dcc@TASK-SEED): correspondences by dynamics cycle consistency; no reward, no preferences."""
+
+    source_model_iterations: int = param(integer(1), "steps of the source forward model F_src, trained first")
+    rounds: int = param(integer(1), "rounds, each a state-map phase then an action-map phase (authors: 3)")
+    steps_per_round: int = param(integer(1), "steps of each phase (authors: 7000)")
+    batch_size: int = param(integer(1), "transitions a step (authors: 32)")
+    lr: float = param(real(0.0, strict=True), "Adam learning rate of the maps and the discriminator (authors: 1e-4)")
+    adversarial_weight: float = param(real(0.0), "weight of the LSGAN term (authors: 10)")
+    dynamics_weight: float = param(real(0.0), "weight of the dynamics cycle L1 (authors: 100)")
+    action_cycle_weight: float = param(real(0.0), "weight of the action cycle L1 (authors: 30)")
+    checkpoint_every: int = param(integer(1), "steps between checkpoints of the maps (the curve of Fig. 6)")
+
+
+@dataclass(frozen=True)
+class DCCCheckParams:
+    """DCC and CMD without CII (stage dcc_check): Reacher as its own target, coordinates permuted."""
+
+    seed: int = param(integer(0), "seed of the data, the permutations and the training")
+    transitions: int = param(integer(1), "steps of each of the two Reacher datasets (source, permuted target)")
+    expert_ratio: float = param(probability(), "share of pi_src episodes in each dataset")
+    source_model_iterations: int = param(integer(1), "steps of F_src")
+    dcc_steps_per_round: int = param(integer(1), "steps of each DCC phase (the dcc section's weights, its rounds)")
+    cmd_steps: int = param(integer(1), "CMD steps (the cmd section's weights)")
+    repair_steps: int = param(integer(2), "DCC steps from the swapped start (one round)")
+    eval_episodes: int = param(integer(1), "episodes of the mapped policy and the expert")
+
+
+@dataclass(frozen=True)
+class CMDParams:
+    """CMD (stage cmd@TASK-SEED), built from its description: DCC's terms, a transition discriminator, joint steps."""
+
+    source_model_iterations: int = param(integer(1), "steps of the source forward model F_src, trained first")
+    steps: int = param(integer(1), "joint steps of the three maps")
+    batch_size: int = param(integer(1), "transitions a step")
+    lr: float = param(real(0.0, strict=True), "Adam learning rate of the maps and the discriminator")
+    adversarial_weight: float = param(real(0.0), "weight of the LSGAN term on transitions")
+    dynamics_weight: float = param(real(0.0), "weight of the dynamics cycle L1")
+    action_cycle_weight: float = param(real(0.0), "weight of the action cycle L1")
+    checkpoint_every: int = param(integer(1), "steps between checkpoints of the maps (the curve of Fig. 6)")
+
+
+@dataclass(frozen=True)
+class CATParams:
+    """CAT-TR (stage cat_tr@TASK-SEED): PPO in the target with the true reward, through pi_src."""
+
+    timesteps: int = param(integer(1), "target-interaction budget of PPO (rounded up to whole rollouts; "
+                                       "CAT's code: 2e6)")
+    n_steps: int = param(integer(1), "PPO rollout length (CAT: 2048)")
+    n_epochs: int = param(integer(1), "PPO epochs a rollout (CAT: 10)")
+    batch_size: int = param(integer(1), "PPO minibatch (SB3's 64)")
+    learning_rate: float = param(real(0.0, strict=True), "PPO learning rate (CAT: 3e-4)")
+    clip_range: float = param(real(0.0, strict=True), "PPO clip range (CAT: 0.2)")
+    checkpoint_every: int = param(integer(1), "timesteps between checkpoints of G (Fig. 6); a multiple of n_steps")
+
+
+@dataclass(frozen=True)
+class NaiveParams:
+    """The naive method of App. B (stage naive@TASK-SEED): the action encoder by preference consistency."""
+
+    iterations: int = param(integer(1), "Adam steps of the action encoder")
+    batch_pairs: int = param(integer(1), "labelled source pairs per step (as the decoder's 32)")
+    lr: float = param(real(0.0, strict=True), "Adam learning rate (as the decoder's 1e-3)")
+    checkpoint_every: int = param(integer(1), "steps between checkpoints (the curve of Fig. 12)")
+    source_pairs: int = param(integer(1), "distinct pairs of source episodes labelled by their source returns")
+
+
+@dataclass(frozen=True)
 class Params:
     gridworld: GridworldParams
     study: StudyParams
@@ -279,6 +347,11 @@ class Params:
     mpc: MPCParams
     evaluation: EvaluationParams
     baselines: BaselineParams
+    dcc: DCCParams
+    cmd: CMDParams
+    dcc_check: DCCCheckParams
+    cat: CATParams
+    naive: NaiveParams
 
 
 SECTIONS: dict[str, type] = {
@@ -292,6 +365,11 @@ SECTIONS: dict[str, type] = {
     "mpc": MPCParams,
     "evaluation": EvaluationParams,
     "baselines": BaselineParams,
+    "dcc": DCCParams,
+    "cmd": CMDParams,
+    "dcc_check": DCCCheckParams,
+    "cat": CATParams,
+    "naive": NaiveParams,
 }
 
 
@@ -378,6 +456,9 @@ def _check_consistency(params: Params, source: str) -> None:
     if params.mpc.elites > params.mpc.samples:
         raise ParamsError(f"{source}: mpc.elites = {params.mpc.elites} is not allowed: expected at most "
                           f"mpc.samples = {params.mpc.samples}")
+    if params.cat.checkpoint_every % params.cat.n_steps:
+        raise ParamsError(f"{source}: cat.checkpoint_every = {params.cat.checkpoint_every} is not allowed: expected "
+                          f"a multiple of cat.n_steps = {params.cat.n_steps} (checkpoints fall between rollouts)")
 
 
 def parse(raw: Any, source: str = "params.yaml") -> Params:

@@ -27,7 +27,6 @@ D_tar and the preference labels.
 
 from __future__ import annotations
 
-import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Callable
@@ -38,12 +37,10 @@ from tqdm.auto import tqdm
 
 from cdpc import losses
 from cdpc.data import PreferenceLabels, TargetDataset
-from cdpc.io import atomic_path, write_text
 from cdpc.models import Normalizer, StateDecoder, StateEncoder
+from cdpc.resume import LOG_FILE, resume_or_start, write_log, write_state
 
 DCC_FORMS = ("simulator", "model")
-STATE_FILE = "training_state.pt"
-LOG_FILE = "training_log.csv"
 LOG_COLUMNS = ("iteration", "loss", "pref", "dcc", "rec", "batch_pref_accuracy")
 
 
@@ -213,21 +210,9 @@ def train_decoder(dataset: TargetDataset, labels: PreferenceLabels, source: Sour
     target_scale = decoder.target_normalizer.std
     first, second = torch.as_tensor(np.array(labels.first)), torch.as_tensor(np.array(labels.second))
     label = torch.as_tensor(np.array(labels.label), dtype=torch.float32)
-    log: list[dict] = []
-    start = 0
-
-    state = _read_state(out_dir, run_id)
-    if state is not None:
-        decoder.load_state_dict(state["decoder"])
-        encoder.load_state_dict(state["encoder"])
-        optimizer.load_state_dict(state["optimizer"])
-        generator.set_state(state["generator"])
-        torch.set_rng_state(state["torch_rng"])
-        log, start = state["log"], state["iteration"]
-    else:
-        for stale in (out_dir / "checkpoints").glob("decoder_*.pt"):  # of another configuration
-            stale.unlink()
-        decoder.save(checkpoint_path(out_dir, 0))
+    modules, optimizers = {"decoder": decoder, "encoder": encoder}, {"optimizer": optimizer}
+    log, start = resume_or_start(out_dir, run_id, modules=modules, optimizers=optimizers, generator=generator,
+                                 stale="decoder_*.pt", save_start=lambda: decoder.save(checkpoint_path(out_dir, 0)))
 
     decoder.train()
     bar = tqdm(range(start, settings.iterations), desc="decoder", disable=not progress,
@@ -272,35 +257,12 @@ def train_decoder(dataset: TargetDataset, labels: PreferenceLabels, source: Sour
             decoder.eval()
             decoder.save(checkpoint_path(out_dir, done))
             decoder.train()
-            _write_state(out_dir, run_id, decoder, encoder, optimizer, generator, log, done)
+            write_state(out_dir, run_id, modules=modules, optimizers=optimizers, generator=generator, log=log,
+                        step=done)
 
     decoder.eval()
     final = out_dir / "decoder.pt"
     decoder.save(final)
     encoder.eval().save(out_dir / "encoder.pt")
-    _write_log(out_dir / LOG_FILE, log)
+    write_log(out_dir / LOG_FILE, log, LOG_COLUMNS)
     return final
-
-
-def _read_state(out_dir: Path, run_id: dict) -> dict | None:
-    path = out_dir / STATE_FILE
-    if not path.exists():
-        return None
-    state = torch.load(path, map_location="cpu", weights_only=True)
-    if state.get("run_id") != json.loads(json.dumps(run_id)):
-        return None  # another configuration: start afresh (its checkpoints are overwritten)
-    return state
-
-
-def _write_state(out_dir: Path, run_id: dict, decoder, encoder, optimizer, generator, log, iteration) -> None:
-    with atomic_path(out_dir / STATE_FILE) as tmp:
-        torch.save({"run_id": json.loads(json.dumps(run_id)), "decoder": decoder.state_dict(),
-                    "encoder": encoder.state_dict(), "optimizer": optimizer.state_dict(),
-                    "generator": generator.get_state(), "torch_rng": torch.get_rng_state(),
-                    "log": log, "iteration": iteration}, tmp)
-
-
-def _write_log(path: Path, rows: list[dict]) -> None:
-    lines = [",".join(LOG_COLUMNS)] + [",".join(f"{row[c]:.6g}" if c != "iteration" else str(row[c])
-                                                for c in LOG_COLUMNS) for row in rows]
-    write_text(path, "\n".join(lines) + "\n")

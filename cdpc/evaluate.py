@@ -20,7 +20,7 @@ the data seed (`cdpc.data.collect.default_reset_seed_base`).
 from __future__ import annotations
 
 import warnings
-from typing import Callable
+from typing import Callable, Iterable
 
 import numpy as np
 import pandas as pd
@@ -84,6 +84,41 @@ def preference_accuracy(decoder, episodes: PaddedEpisodes, labels: PreferenceLab
         returns.append(decoded_returns(decoded, episodes.mask[rows], source_reward, source_action_dim, gamma))
     predicted_first = (returns[0] > returns[1]).numpy()
     return float((predicted_first == (labels.label[strict] == 1)).mean())
+
+
+def checkpoint_curve(method: str, checkpoints: Iterable[tuple[int, object]], validation_return: Callable,
+                     accuracy: Callable | None = None) -> pd.DataFrame:
+    """Fig. 6's curve of one method: the validation return (and preference accuracy) per checkpoint.
+
+    checkpoints: (iteration, decoder) pairs; validation_return(decoder) -> mean return on the
+    validation episodes (e.g. the planner with that decoder); accuracy(decoder) -> held-out
+    preference accuracy, for methods whose checkpoints are state decoders.
+    Rows: method, iteration, return_mean[, preference_accuracy].
+    """
+    rows = []
+    for iteration, decoder in checkpoints:
+        row = {"method": method, "iteration": int(iteration), "return_mean": float(validation_return(decoder))}
+        if accuracy is not None:
+            row["preference_accuracy"] = float(accuracy(decoder))
+        rows.append(row)
+    if not rows:
+        raise ValueError(f"no checkpoints of {method!r} to draw a curve from")
+    return pd.DataFrame(rows)
+
+
+def returns_table(returns: dict[str, np.ndarray]) -> pd.DataFrame:
+    """Per-episode returns of each method, tidy: method, episode, return (the metrics' CSV layout)."""
+    return pd.DataFrame([{"method": method, "episode": episode, "return": float(value)}
+                         for method, values in returns.items() for episode, value in enumerate(values)])
+
+
+def method_metrics(returns: dict[str, np.ndarray], **extra: dict[str, dict]) -> dict[str, dict]:
+    """{method: {return_mean, return_std, **extra[name][method]}} for a stage's metrics JSON."""
+    metrics = {m: {"return_mean": float(np.mean(r)), "return_std": float(np.std(r))} for m, r in returns.items()}
+    for name, values in extra.items():
+        for method, value in values.items():
+            metrics[method][name] = value
+    return metrics
 
 
 def normalized_score(value, random_return: float, expert_return: float):

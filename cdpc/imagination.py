@@ -21,6 +21,11 @@ layout, on top of the matrix products. At m = 50 that overhead is most of the st
   kernel behind `nn.LSTM`), still in that layout; only the scores and returned tensors are
   put back into candidate order.
 
+The decoder may also be any other module that maps target trajectories [B, T, d_tar] to
+source states [B, T, d_src] and names its `target_dim` — the baselines' per-step state maps
+(`cdpc.models.MLPMap`), so every method's decoder is scored by the same planner (Fig. 6).
+Those are called as they are, on the same layout, without the weight read-out.
+
 The weights are copied, not shared: after training a model further (or loading new
 weights) call `refresh()`, or build a new `Imagination`. Everything runs under
 `torch.no_grad()` on the models' device (CPU or CUDA), in float32, in the models' eval
@@ -41,6 +46,8 @@ import torch.nn.functional as F
 
 from cdpc.models import BCPolicy, EnsembleDynamics, EnsembleLinear, StateDecoder
 
+Decoder = StateDecoder | Callable[[torch.Tensor], torch.Tensor]
+
 SourceReward = Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
 Bound = float | list[float] | tuple[float, ...] | torch.Tensor
 
@@ -59,7 +66,7 @@ class Imagination:
     `cdpc.mpc.cross_domain_score` (zero source actions: there is no action correspondence).
     """
 
-    def __init__(self, bc: BCPolicy, dynamics: EnsembleDynamics, decoder: StateDecoder,
+    def __init__(self, bc: BCPolicy, dynamics: EnsembleDynamics, decoder: Decoder,
                  source_reward: SourceReward, source_action_dim: int, horizon: int, gamma: float = 1.0,
                  action_low: Bound = -1.0, action_high: Bound = 1.0):
         if horizon < 1:
@@ -71,7 +78,7 @@ class Imagination:
         if (bc.state_dim, bc.action_dim) != (dynamics.state_dim, dynamics.action_dim):
             raise ValueError(f"bc maps {bc.state_dim} -> {bc.action_dim}, dynamics expects states of "
                              f"{dynamics.state_dim} and actions of {dynamics.action_dim}")
-        if decoder.target_dim != dynamics.state_dim:
+        if getattr(decoder, "target_dim", None) != dynamics.state_dim:
             raise ValueError(f"decoder reads target states of {decoder.target_dim}, "
                              f"dynamics has {dynamics.state_dim}")
         self.bc, self.dynamics, self.decoder = bc, dynamics, decoder
@@ -96,7 +103,9 @@ class Imagination:
         self.device, self.action_low, self.action_high = device, low, high
         self._bc_layers, self._bc_scale, self._bc_offset = _bc_weights(self.bc, device)
         self._dyn_state_in, self._dyn_action_in, self._dyn_layers = _dynamics_weights(self.dynamics, device)
-        self._lstm, self._head = _decoder_weights(self.decoder, device)
+        # the LSTM decoder's fast path; other decoders are called as modules (see _decode)
+        self._lstm, self._head = (_decoder_weights(self.decoder, device) if isinstance(self.decoder, StateDecoder)
+                                  else (None, None))
         self._discounts = self.gamma ** torch.arange(self.horizon, device=device, dtype=torch.float32)
 
     @torch.no_grad()
@@ -216,6 +225,8 @@ class Imagination:
 
     def _decode(self, trajectories: torch.Tensor) -> torch.Tensor:
         """Target trajectories [T, B, d] (time-major) -> source states [T, B, d_src]."""
+        if self._lstm is None:
+            return self.decoder(trajectories.transpose(0, 1)).transpose(0, 1)
         batch, hidden = trajectories.shape[1], self.decoder.hidden
         zeros = trajectories.new_zeros(1, batch, hidden)
         features, _, _ = torch._VF.lstm(trajectories, (zeros, zeros), self._lstm, True, 1, 0.0, False, False, False)

@@ -481,3 +481,18 @@ def make_planner(name: str, *, horizon: int, samples: int, action_low: Bound, ac
         return MPPI(horizon, samples, temperature=temperature, noise_std=init_std, iterations=iterations,
                     action_low=action_low, action_high=action_high, seed=seed)
     raise ValueError(f"planner must be one of {', '.join(PLANNERS)}, got {name!r}")
+
+
+def cross_domain_agent(decoder, *, bc, dynamics, domains, settings, action_low: Bound, action_high: Bound, seed: int,
+                       planner: str = "random_shooting") -> CrossDomainMPC:
+    """The agent with `decoder` and a planner configured by `settings` (params `mpc`).
+
+    decoder: CDPC's `StateDecoder` or any target→source state map (a baseline's); domains: the
+    `cdpc.envs.DomainPair` (its source reward and source action size score the plans).
+    """
+    p = settings
+    return CrossDomainMPC(
+        make_planner(planner, horizon=p.horizon, samples=p.samples, action_low=action_low, action_high=action_high,
+                     seed=seed, iterations=p.iterations, elites=p.elites, init_std=p.init_std,
+                     temperature=p.temperature),
+        bc, dynamics, decoder, domains.source_reward, domains.source_act_dim, noise_std=p.noise_std, noise_on=p.noise_on)

@@ -240,12 +240,18 @@ METHOD_LABELS = {
     "cdpc_cem": "CDPC + CEM", "cdpc_mppi": "CDPC + MPPI", "bc": "BC", "expert": "target expert",
     "random": "uniform random", "zero_action": "zero action", "bc_top_10": "BC-top-10%", "bc_top_20": "BC-top-20%",
     "bc_top_50": "BC-top-50%", "sac_off_tr": "SAC-Off-TR", "sac_off_rm": "SAC-Off-RM",
+    "dcc": "DCC (pi_src through its maps)", "cmd": "CMD (pi_src through its maps)", "cat_tr": "CAT-TR (PPO)",
+    "naive_cdpc": "naive CDPC (action encoder)",
+    "mpc_dcc": "planner + DCC decoder", "mpc_cmd": "planner + CMD decoder", "mpc_cat_tr": "planner + CAT decoder",
 }
 METHOD_COLORS = {
     "cdpc": PALETTE["CDPC"], "cdpc_no_pref": "#D55E00", "untrained_decoder": "#BBBBBB", "cdpc_cem": "#009E73",
     "cdpc_mppi": "#CC79A7", "bc": PALETTE["BC"], "expert": PALETTE["expert"], "random": "#E69F00",
     "zero_action": "#56B4E9", "bc_top_10": "#AAAAAA", "bc_top_20": "#888888", "bc_top_50": "#666666",
     "sac_off_tr": PALETTE["SAC-Off-TR"], "sac_off_rm": PALETTE["SAC-Off-RM"],
+    # DCC's own vermillion is CDPC-without-L_pref's here: a darker shade keeps the two apart
+    "dcc": "#8C3B00", "cmd": PALETTE["CMD"], "cat_tr": PALETTE["CAT-TR"], "naive_cdpc": "#882255",
+    "mpc_dcc": "#8C3B00", "mpc_cmd": PALETTE["CMD"], "mpc_cat_tr": PALETTE["CAT-TR"],
 }
 
 
@@ -266,13 +272,47 @@ def mean_and_interval(values: np.ndarray) -> tuple[float, float, float]:
 
 
 def plot_decoder_curve(curve: pd.DataFrame, reference: dict[str, float], title: str, value: str = "return_mean",
-                       ylabel: str = "average validation return", methods: list[str] | None = None) -> plt.Figure:
+                       ylabel: str = "average validation return", methods: list[str] | None = None,
+                       xlabel: str = "decoder training iterations") -> plt.Figure:
     """Fig. 6 / 7: `value` against decoder training iterations, mean and 95% band over seeds.
 
     curve: method, seed, iteration, `value`; reference: horizontal lines, e.g. {"expert": R}.
     """
     fig, ax = plt.subplots(figsize=(5.2, 3.4))
-    for method in methods or list(dict.fromkeys(curve["method"])):
+    _draw_curves(ax, curve, reference, value, methods or list(dict.fromkeys(curve["method"])))
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(fontsize="small")
+    fig.tight_layout()
+    return fig
+
+
+def plot_curves_by_method(curve: pd.DataFrame, reference: dict[str, float], title: str, xlabels: dict[str, str],
+                          value: str = "return_mean", ylabel: str = "average validation return") -> plt.Figure:
+    """Fig. 6 with every method: one panel per method (its own training axis), one shared y.
+
+    Methods train for different budgets in different units (decoder steps, DCC steps, PPO
+    timesteps), so each gets its x axis; xlabels: method -> that axis's label, in panel order.
+    """
+    methods = [m for m in xlabels if m in set(curve["method"])]
+    fig, axes = plt.subplots(1, len(methods), figsize=(3.3 * len(methods) + 0.6, 3.4), sharey=True, squeeze=False)
+    for ax, method in zip(axes[0], methods):
+        _draw_curves(ax, curve, reference, value, [method])
+        ax.set_xlabel(xlabels[method])
+        ax.set_title(METHOD_LABELS.get(method, method), fontsize="medium")
+    axes[0, 0].set_ylabel(ylabel)
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles[1:], labels[1:], fontsize="small", loc="lower center", ncol=len(reference),
+               bbox_to_anchor=(0.5, -0.02))
+    fig.suptitle(title)
+    fig.tight_layout(rect=(0, 0.08, 1, 1))
+    return fig
+
+
+def _draw_curves(ax, curve: pd.DataFrame, reference: dict[str, float], value: str, methods: list[str]) -> None:
+    """Mean and 95% band over seeds of each method's `value` per iteration, and reference lines."""
+    for method in methods:
         group = curve[curve["method"] == method]
         stats_ = [(it, *mean_and_interval(g[value])) for it, g in group.groupby("iteration")]
         iterations, mean, low, high = (np.array(x) for x in zip(*stats_))
@@ -282,10 +322,28 @@ def plot_decoder_curve(curve: pd.DataFrame, reference: dict[str, float], title: 
     for name, level in reference.items():
         color, style = REFERENCE_STYLES.get(name, ("#888888", "-."))
         ax.axhline(level, color=color, ls=style, lw=1, label=name)
-    ax.set_xlabel("decoder training iterations")
-    ax.set_ylabel(ylabel)
+
+
+def plot_coordinate_errors(errors: pd.DataFrame, coordinates: list[str], title: str,
+                           returns: dict[str, float]) -> plt.Figure:
+    """The no-CII check: each run's error per source coordinate (grouped bars), its return in the legend.
+
+    errors: run, coordinate, error (MSE / variance; 0 exact, ~1 no better than the mean).
+    """
+    runs = list(dict.fromkeys(errors["run"]))
+    fig, ax = plt.subplots(figsize=(8.0, 3.6))
+    width = 0.8 / len(runs)
+    x = np.arange(len(coordinates))
+    colors = plt.get_cmap("tab10").colors
+    for index, run in enumerate(runs):
+        values = errors[errors["run"] == run].sort_values("coordinate")["error"].to_numpy()
+        ax.bar(x + (index - (len(runs) - 1) / 2) * width, values, width, color=colors[index % len(colors)],
+               label=f"{run} (return {returns[run]:.1f})")
+    ax.axhline(1.0, color="#888888", ls=":", lw=1)
+    ax.set_xticks(x, coordinates, rotation=30, ha="right")
+    ax.set_ylabel("error of G (MSE / variance)")
     ax.set_title(title)
-    ax.legend(fontsize="small")
+    ax.legend(fontsize="small", ncol=2)
     fig.tight_layout()
     return fig
 

@@ -114,6 +114,23 @@ def _baseline_parameters(params: config.Params, item: str | None) -> dict:
             "max_episode_steps": params.data.max_episode_steps}
 
 
+def _correspondence_parameters(method: str) -> Callable[[config.Params, str | None], dict]:
+    def parameters(params: config.Params, item: str | None) -> dict:
+        return {**_evaluate_parameters(params, item), "method": method,
+                "settings": config.section_dict(params, method)}
+
+    return parameters
+
+
+def _cat_parameters(params: config.Params, item: str | None) -> dict:
+    return {**_evaluate_parameters(params, item), "cat": config.section_dict(params, "cat")}
+
+
+def _naive_parameters(params: config.Params, item: str | None) -> dict:
+    return {**_split_run(item), "naive": config.section_dict(params, "naive"),
+            "evaluation": config.section_dict(params, "evaluation"), "max_episode_steps": params.data.max_episode_steps}
+
+
 def _figures_parameters(params: config.Params, task: str | None) -> dict:
     return {"task": task, "seeds": list(params.study.seeds)}
 
@@ -128,6 +145,12 @@ STAGES: dict[str, Stage] = {
     "decoder": Stage("notebooks/decoder.py", _decoder_parameters, items=_decoder_runs),
     "evaluate": Stage("notebooks/evaluate.py", _evaluate_parameters, items=_runs),
     "baselines": Stage("notebooks/baselines.py", _baseline_parameters, items=_runs),
+    "dcc": Stage("notebooks/correspondence.py", _correspondence_parameters("dcc"), items=_runs),
+    "cmd": Stage("notebooks/correspondence.py", _correspondence_parameters("cmd"), items=_runs),
+    "cat_tr": Stage("notebooks/cat_tr.py", _cat_parameters, items=_runs),
+    "naive": Stage("notebooks/naive_cdpc.py", _naive_parameters, items=_runs),
+    "dcc_check": Stage("notebooks/dcc_check.py",
+                       lambda params, _: {name: config.section_dict(params, name) for name in ("dcc_check", "dcc", "cmd")}),
     "cdpc_figures": Stage("notebooks/cdpc_figures.py", _figures_parameters,
                           items=lambda params: list(params.study.tasks)),
 }

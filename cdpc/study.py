@@ -6,9 +6,10 @@
     data/source/<source env>/episodes          source rollouts with rewards
     data/cdpc/<task>/seed<k>/models            target dynamics, BC policy, learned source dynamics
     data/cdpc/<task>/seed<k>/decoder_<variant> decoder checkpoints (variant: cdpc, no_pref)
-    metrics/cdpc/<task>/seed<k>/               per-seed metrics, returns and curves
+    data/cdpc/<task>/seed<k>/<baseline>        a baseline's models (baselines, dcc, cmd, cat_tr, naive)
+    metrics/cdpc/<task>/seed<k>/               per-seed metrics, returns and curves of every method
     metrics/cdpc_summary/<task>.json, .csv     aggregated over seeds (stage cdpc_figures)
-    figures/cdpc/<task>/                       Fig. 6, 7, 8 and the planner comparison
+    figures/cdpc/<task>/                       Fig. 6, 7, 8, 12 and the planner comparison
 
 One object names all of it, so notebooks never assemble paths by hand.
 """

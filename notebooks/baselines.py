@@ -119,16 +119,14 @@ with torch_threads(1):
     returns = {name: evaluate.episode_returns(policy, domains.target_id, episodes,
                                               max_episode_steps=max_episode_steps, label=name)
                for name, policy in policies.items()}
-display(pd.DataFrame([{"method": m, "return_mean": r.mean(), "return_std": r.std()} for m, r in returns.items()]))
+display(pd.DataFrame(evaluate.method_metrics(returns)).T)
 
 # %%
 metrics_dir = files.metrics(seed)
 metrics_dir.mkdir(parents=True, exist_ok=True)
-per_episode = pd.DataFrame([{"method": m, "episode": i, "return": float(v)} for m, r in returns.items()
-                            for i, v in enumerate(r)])
-write_text(metrics_dir / "baseline_returns.csv", per_episode.to_csv(index=False))
+write_text(metrics_dir / "baseline_returns.csv", evaluate.returns_table(returns).to_csv(index=False))
 write_json(metrics_dir / "baselines.json", {
     "task": task, "seed": seed, "episodes": episodes,
     "reward_model_final_loss": float(np.mean(reward_losses[-50:])),
-    "methods": {m: {"return_mean": float(r.mean()), "return_std": float(r.std())} for m, r in returns.items()},
+    "methods": evaluate.method_metrics(returns),
 })

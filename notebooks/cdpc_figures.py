@@ -12,10 +12,12 @@
 # ---
 
 # %% [markdown]
-# # CDPC's results for one task, over seeds: Fig. 6, 7, 8 and the planners compared
+# # CDPC and its baselines for one task, over seeds: Fig. 6, 7, 8, 12 and the planners compared
 #
-# Everything here is redrawn from the per-seed metrics of the `evaluate` and `baselines`
-# stages (`metrics/cdpc/<task>/seed<k>/`): no model runs in this notebook.
+# Everything here is redrawn from the per-seed metrics of the `evaluate` stage and of the
+# baselines' stages (`baselines`, `dcc`, `cmd`, `cat_tr`, `naive`), in
+# `metrics/cdpc/<task>/seed<k>/`: no model runs in this notebook. A baseline stage that has
+# not run is left out of the figures.
 #
 # Intervals: final returns get rliable's stratified-bootstrap 95% interval (strata: the
 # evaluation episodes, which share their initial states across methods and seeds; seeds
@@ -41,18 +43,27 @@ config.validate_section("study", {"tasks": [task], "seeds": seeds})
 files = TaskFiles(project_root(), task)
 plots.apply_style()
 
-def seed_returns(seed: int) -> pd.DataFrame:
-    """Per-episode returns of CDPC and the references, and of the baselines where they ran."""
-    frames = [pd.read_csv(files.metrics(seed) / "returns.csv")]
-    if (files.metrics(seed) / "baseline_returns.csv").exists():
-        frames.append(pd.read_csv(files.metrics(seed) / "baseline_returns.csv"))
-    return pd.concat(frames).assign(seed=seed)
+# each stage's per-seed files: (metrics JSON, per-episode returns, decoder curve)
+STAGE_FILES = {"evaluate": ("evaluation.json", "returns.csv", "curve.csv"),
+               "baselines": ("baselines.json", "baseline_returns.csv", None),
+               **{stage: (f"{stage}.json", f"{stage}_returns.csv", f"{stage}_curve.csv")
+                  for stage in ("dcc", "cmd", "cat_tr", "naive")}}
+stages = [stage for stage, (metrics_file, _, _) in STAGE_FILES.items()
+          if all((files.metrics(s) / metrics_file).exists() for s in seeds)]
 
 
-returns = pd.concat([seed_returns(s) for s in seeds])
-curve = pd.concat([pd.read_csv(files.metrics(s) / "curve.csv").assign(seed=s) for s in seeds])
-per_seed = {s: json.loads((files.metrics(s) / "evaluation.json").read_text()) for s in seeds}
+def read_all(kind: int) -> pd.DataFrame:
+    """The CSVs of one kind (1: returns, 2: curves) of every stage that ran, with their seed."""
+    return pd.concat([pd.read_csv(files.metrics(s) / STAGE_FILES[stage][kind]).assign(seed=s)
+                      for stage in stages if STAGE_FILES[stage][kind] for s in seeds], ignore_index=True)
+
+
+returns, curves = read_all(1), read_all(2)
+per_seed = {s: {stage: json.loads((files.metrics(s) / STAGE_FILES[stage][0]).read_text()) for stage in stages}
+            for s in seeds}
 methods = list(dict.fromkeys(returns["method"]))
+curve = curves[curves["method"].isin(["cdpc", "cdpc_no_pref"])]
+print("stages found:", ", ".join(stages))
 
 # %% [markdown]
 # ## Final returns: every method, mean and 95% interval
@@ -67,9 +78,11 @@ for column in ("mean", "low", "high"):
     summary[f"normalized_{column}"] = evaluate.normalized_score(summary[column], random_return, expert_return)
     # the same with the zero action as 0: on Reacher random actions are a flattering floor
     summary[f"zero_normalized_{column}"] = evaluate.normalized_score(summary[column], zero_return, expert_return)
-accuracy = pd.DataFrame([{"method": m, "seed": s, "preference_accuracy": per_seed[s]["methods"][m]["preference_accuracy"]}
-                         for s in seeds for m in methods
-                         if "preference_accuracy" in per_seed[s]["methods"].get(m, {})])
+# one accuracy per decoder: a baseline's planner row ("mpc_dcc") shares its decoder's ("dcc")
+DECODERS = ["cdpc", "cdpc_no_pref", "untrained_decoder", "dcc", "cmd", "cat_tr"]
+accuracy = pd.DataFrame([{"method": m, "seed": s, "preference_accuracy": metrics["methods"][m]["preference_accuracy"]}
+                         for s in seeds for metrics in per_seed[s].values() for m in DECODERS
+                         if "preference_accuracy" in metrics["methods"].get(m, {})])
 accuracy_summary = pd.DataFrame([{"method": m, **dict(zip(("mean", "low", "high"),
                                                           plots.mean_and_interval(g["preference_accuracy"])))}
                                  for m, g in accuracy.groupby("method", sort=False)])
@@ -102,11 +115,23 @@ checks, paired_checks
 
 # %%
 # the curves run on the validation episodes: so do their reference levels
-references = {name: float(np.mean([per_seed[s]["validation_references"][key] for s in seeds]))
+references = {name: float(np.mean([per_seed[s]["evaluate"]["validation_references"][key] for s in seeds]))
               for name, key in (("expert", "expert"), ("BC", "bc"))}
 fig6 = plots.plot_decoder_curve(curve, references, methods=["cdpc"], title=f"{task}: decoder performance")
 files.figures.mkdir(parents=True, exist_ok=True)
 plots.save(fig6, files.figures / "fig6_decoder_performance")
+
+# %% [markdown]
+# Every method with a state decoder, each in the same planner (the BC proposal and target
+# dynamics are CDPC's; only the decoder changes), along its own training: CDPC's decoder
+# steps, DCC's and CMD's map-training steps, CAT-TR's PPO timesteps.
+
+# %%
+DECODER_AXES = {"cdpc": "decoder training iterations", "mpc_dcc": "DCC training steps",
+                "mpc_cmd": "CMD training steps", "mpc_cat_tr": "CAT-TR PPO timesteps"}
+fig6_all = plots.plot_curves_by_method(curves, references, f"{task}: decoder performance of every method",
+                                       DECODER_AXES)
+plots.save(fig6_all, files.figures / "fig6_decoder_performance_all")
 
 # %% [markdown]
 # ## Fig. 7: with and without L_pref
@@ -127,6 +152,22 @@ fig8b = plots.plot_decoder_curve(curve, {"chance": 0.5}, value="preference_accur
                                  ylabel="held-out preference accuracy", methods=["cdpc", "cdpc_no_pref"],
                                  title=f"{task}: preference accuracy during training")
 plots.save(fig8b, files.figures / "fig8_preference_accuracy_curve")
+fig8c = plots.plot_curves_by_method(curves, {"chance": 0.5}, f"{task}: preference accuracy along training",
+                                    DECODER_AXES, value="preference_accuracy", ylabel="held-out preference accuracy")
+plots.save(fig8c, files.figures / "fig8_preference_accuracy_all")
+
+# %% [markdown]
+# ## Fig. 12: the naive method of App. B (π_src through CDPC's decoder and an action encoder)
+#
+# Its return along the action encoder's training (validation episodes; iteration 0 is the
+# untrained encoder), with the expert's and BC's levels on the same episodes.
+
+# %%
+if "naive" in stages:
+    fig12 = plots.plot_decoder_curve(curves, references, methods=["naive_cdpc"],
+                                     title=f"{task}: naive CDPC (App. B)",
+                                     xlabel="action-encoder training iterations")
+    plots.save(fig12, files.figures / "fig12_naive_cdpc")
 
 # %% [markdown]
 # ## The planners compared, and every method's final return
@@ -145,6 +186,10 @@ fig_all = plots.plot_method_intervals(
 plots.save(fig_all, files.figures / "final_returns")
 
 # %%
+# CAT-TR's budget of target interactions, reported beside its return (every other method: 0)
+interactions = {m: int(np.mean([per_seed[s]["cat_tr"]["methods"][m]["target_interactions"] for s in seeds]))
+                for m in ("cat_tr",) if "cat_tr" in stages}
+summary["target_interactions"] = summary["method"].map(interactions).fillna(0).astype(int)
 files.summary(".csv").parent.mkdir(parents=True, exist_ok=True)
 write_text(files.summary(".csv"), summary.to_csv(index=False))
 write_json(files.summary(".json"), {
@@ -154,6 +199,7 @@ write_json(files.summary(".json"), {
                              "zero_normalized_score": row.zero_normalized_mean} for row in summary.itertuples()},
     "preference_accuracy": {row.method: {"mean": row.mean, "low": row.low, "high": row.high}
                             for row in accuracy_summary.itertuples()},
+    "target_interactions": {m: v for m, v in interactions.items()},
     "targets": checks,
     "paired_differences": {row.method: {"mean": row.mean, "low": row.low, "high": row.high}
                            for row in paired.itertuples()},

@@ -44,17 +44,15 @@ evaluation = {"episodes": 20, "validation_episodes": 5, "planners": ["random_sho
 max_episode_steps = 0  # data.max_episode_steps: 0 keeps the env's own episode length
 
 # %%
-import numpy as np
 import pandas as pd
 from IPython.display import display
 
-from cdpc import config, data as datasets, evaluate, experts, plots
-from cdpc.decoder_training import PaddedEpisodes, checkpoint_iterations, checkpoint_path
-from cdpc.envs import make_env, pair
+from cdpc import config, evaluate, experts, plots
+from cdpc.decoder_training import checkpoint_iterations, checkpoint_path
 from cdpc.io import write_json, write_text
-from cdpc.models import BCPolicy, EnsembleDynamics, StateDecoder
-from cdpc.mpc import CrossDomainMPC, make_planner
+from cdpc.models import StateDecoder
 from cdpc.paths import project_root
+from cdpc.protocol import Protocol
 from cdpc.study import TaskFiles
 from cdpc.threads import torch_threads
 
@@ -64,49 +62,29 @@ config.validate_section("decoder", {"gamma": gamma}, partial=True)
 config.validate_section("data", {"max_episode_steps": max_episode_steps}, partial=True)
 config.validate_section("study", {"tasks": [task], "seeds": [seed]})
 files = TaskFiles(project_root(), task)
-domains = pair(task)
+protocol = Protocol(files, seed, planner=planner_settings, evaluation=eval_settings, gamma=gamma,
+                    max_episode_steps=max_episode_steps)
 plots.apply_style()
 
-dynamics = EnsembleDynamics.load(files.models(seed) / "dynamics.pt")
-bc = BCPolicy.load(files.models(seed) / "bc.pt")
-env = make_env(domains.target_id)
-low, high = env.action_space.low, env.action_space.high
-env.close()
 decoders = {"cdpc": StateDecoder.load(files.decoder(seed, "cdpc") / "decoder.pt"),
             "cdpc_no_pref": StateDecoder.load(files.decoder(seed, "no_pref") / "decoder.pt"),
             "untrained_decoder": StateDecoder.load(checkpoint_path(files.decoder(seed, "cdpc"), 0))}
-
-
-def agent(decoder: StateDecoder, planner: str = "random_shooting") -> CrossDomainMPC:
-    """The cross-domain MPC agent with `decoder` and a planner of params `mpc`."""
-    p = planner_settings
-    return CrossDomainMPC(
-        make_planner(planner, horizon=p.horizon, samples=p.samples, action_low=low, action_high=high, seed=seed,
-                     iterations=p.iterations, elites=p.elites, init_std=p.init_std, temperature=p.temperature),
-        bc, dynamics, decoder, domains.source_reward, domains.source_act_dim,
-        noise_std=p.noise_std, noise_on=p.noise_on)
-
-
-def returns_of(policy, label: str, validation: bool = False, episodes: int | None = None) -> np.ndarray:
-    n = episodes or (eval_settings.validation_episodes if validation else eval_settings.episodes)
-    return evaluate.episode_returns(policy, domains.target_id, n, validation=validation,
-                                    max_episode_steps=max_episode_steps, label=label)
 
 # %% [markdown]
 # ## Final returns of every method
 
 # %%
-policies = {name: agent(decoder) for name, decoder in decoders.items()}
+policies = {name: protocol.agent(decoder) for name, decoder in decoders.items()}
 for planner in eval_settings.planners:
     if planner != "random_shooting":
-        policies[f"cdpc_{planner}"] = agent(decoders["cdpc"], planner)
-policies["bc"] = bc.act
+        policies[f"cdpc_{planner}"] = protocol.agent(decoders["cdpc"], planner)
+policies["bc"] = protocol.bc.act
 policies["expert"] = experts.expert_policy(experts.load_expert(files.target_expert, device="cpu"), deterministic=True)
-policies["random"] = evaluate.RandomPolicy(low, high)
-policies["zero_action"] = evaluate.zero_policy(len(low))
+policies["random"] = evaluate.RandomPolicy(protocol.action_low, protocol.action_high)
+policies["zero_action"] = evaluate.zero_policy(len(protocol.action_low))
 
 with torch_threads(1):
-    returns = {name: returns_of(policy, name) for name, policy in policies.items()}
+    returns = {name: protocol.returns(policy, name) for name, policy in policies.items()}
 table = pd.DataFrame([{"method": m, "return_mean": r.mean(), "return_std": r.std()} for m, r in returns.items()])
 table["normalized_score"] = evaluate.normalized_score(table["return_mean"], returns["random"].mean(),
                                                       returns["expert"].mean())
@@ -116,32 +94,23 @@ display(table)
 # ## Preference accuracy of each decoder (held-out pairs, App. C.3)
 
 # %%
-target = datasets.load_learner_dataset(files.target_dataset)
-episodes = PaddedEpisodes(target)
-heldout = datasets.PreferenceLabels.load(files.preferences).heldout_pairs()
-accuracy = {name: evaluate.preference_accuracy(decoder, episodes, heldout, domains.source_reward,
-                                               domains.source_act_dim, gamma)
-            for name, decoder in decoders.items()}
+accuracy = {name: protocol.accuracy(decoder) for name, decoder in decoders.items()}
 accuracy
 
 # %% [markdown]
 # ## The decoder curve (Fig. 6, Fig. 7): the planner with every checkpoint, validation episodes
 
 # %%
-rows = []
+curves = []
 with torch_threads(1):
     for variant, name in (("cdpc", "cdpc"), ("no_pref", "cdpc_no_pref")):
         folder = files.decoder(seed, variant)
-        for iteration in checkpoint_iterations(folder):
-            decoder = StateDecoder.load(checkpoint_path(folder, iteration))
-            validation = returns_of(agent(decoder), f"{name} @ {iteration}", validation=True)
-            rows.append({"method": name, "iteration": iteration, "return_mean": validation.mean(),
-                         "preference_accuracy": evaluate.preference_accuracy(
-                             decoder, episodes, heldout, domains.source_reward, domains.source_act_dim, gamma)})
+        curves.append(protocol.decoder_curve(
+            name, ((it, StateDecoder.load(checkpoint_path(folder, it))) for it in checkpoint_iterations(folder))))
     # the curve's reference levels, on the same validation episodes
-    validation_references = {name: float(returns_of(policies[name], f"{name} (validation)", validation=True).mean())
+    validation_references = {name: float(protocol.returns(policies[name], f"{name} (validation)", True).mean())
                              for name in ("expert", "bc")}
-curve = pd.DataFrame(rows)
+curve = pd.concat(curves, ignore_index=True)
 fig = plots.plot_decoder_curve(curve.assign(seed=seed), reference={"expert": validation_references["expert"],
                                                                     "BC": validation_references["bc"]},
                                title=f"{task}: decoder performance (seed {seed}, validation episodes)")
@@ -149,16 +118,14 @@ fig = plots.plot_decoder_curve(curve.assign(seed=seed), reference={"expert": val
 # %%
 out = files.metrics(seed)
 out.mkdir(parents=True, exist_ok=True)
-per_episode = pd.DataFrame([{"method": m, "episode": i, "return": float(v)} for m, r in returns.items()
-                            for i, v in enumerate(r)])
-write_text(out / "returns.csv", per_episode.to_csv(index=False))
+write_text(out / "returns.csv", evaluate.returns_table(returns).to_csv(index=False))
 write_text(out / "curve.csv", curve.to_csv(index=False))
+methods = evaluate.method_metrics(returns, preference_accuracy=accuracy)
+for m, r in returns.items():
+    methods[m]["normalized_score"] = float(evaluate.normalized_score(r.mean(), returns["random"].mean(),
+                                                                     returns["expert"].mean()))
 metrics = {"task": task, "seed": seed, "episodes": eval_settings.episodes,
            "validation_episodes": eval_settings.validation_episodes, "validation_references": validation_references,
-           "methods": {m: {"return_mean": float(r.mean()), "return_std": float(r.std()),
-                           "normalized_score": float(evaluate.normalized_score(r.mean(), returns["random"].mean(),
-                                                                                returns["expert"].mean())),
-                           **({"preference_accuracy": accuracy[m]} if m in accuracy else {})}
-                       for m, r in returns.items()}}
+           "methods": methods}
 write_json(out / "evaluation.json", metrics)
 metrics

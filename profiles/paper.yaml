@@ -47,3 +47,6 @@ decoder:
 evaluation:
   episodes: 50
   validation_episodes: 10
+cat:
+  timesteps: 2000000
+  checkpoint_every: 204800

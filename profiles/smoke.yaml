@@ -45,3 +45,30 @@ baselines:
 evaluation:
   episodes: 2
   validation_episodes: 1
+naive:
+  iterations: 4
+  batch_pairs: 4
+  checkpoint_every: 2
+  source_pairs: 20
+cat:
+  timesteps: 128
+  n_steps: 64
+  n_epochs: 1
+  batch_size: 32
+  checkpoint_every: 64
+dcc:
+  source_model_iterations: 10
+  rounds: 1
+  steps_per_round: 4
+  checkpoint_every: 4
+cmd:
+  source_model_iterations: 10
+  steps: 8
+  checkpoint_every: 4
+dcc_check:
+  transitions: 300
+  source_model_iterations: 10
+  dcc_steps_per_round: 4
+  cmd_steps: 8
+  repair_steps: 4
+  eval_episodes: 1

@@ -1,4 +1,4 @@
-"""The CDPC stages end to end on the smoke profile, for a MuJoCo pair with 1000-step episodes.
+"""The CDPC stages and the baselines end to end on the smoke profile, for a pair with 1000-step episodes.
 
 reacher-3joints runs through `dvc repro` in test_stages.py; here halfcheetah-3legs (a
 second back leg: 23-dim observation, 9 actions) runs the same notebooks stage by stage,
@@ -29,7 +29,9 @@ def test_halfcheetah_3legs_runs_every_cdpc_stage(project_copy):
                        ("data_source", "HalfCheetah-obsreward-v0"), ("data_target", "HalfCheetah-3legs-v0"),
                        ("models", "halfcheetah-3legs/0"), ("decoder", "halfcheetah-3legs/0/cdpc"),
                        ("decoder", "halfcheetah-3legs/0/no_pref"), ("evaluate", "halfcheetah-3legs/0"),
-                       ("cdpc_figures", "halfcheetah-3legs")):
+                       ("baselines", "halfcheetah-3legs/0"), ("dcc", "halfcheetah-3legs/0"),
+                       ("cmd", "halfcheetah-3legs/0"), ("cat_tr", "halfcheetah-3legs/0"),
+                       ("naive", "halfcheetah-3legs/0"), ("cdpc_figures", "halfcheetah-3legs")):
         stage.run(name, item, root=project)
     run = project / "data" / "cdpc" / "halfcheetah-3legs" / "seed0"
     assert (run / "models" / "source_dynamics.pt").is_file()
@@ -41,3 +43,9 @@ def test_halfcheetah_3legs_runs_every_cdpc_stage(project_copy):
         assert isinstance(evaluation["methods"][method]["return_mean"], float), method
     assert 0.0 <= evaluation["methods"]["cdpc"]["preference_accuracy"] <= 1.0
     assert (project / "figures" / "cdpc" / "halfcheetah-3legs" / "fig6_decoder_performance.pdf").is_file()
+    summary = json.loads((project / "metrics" / "cdpc_summary" / "halfcheetah-3legs.json").read_text())
+    for method in ("dcc", "mpc_dcc", "cmd", "mpc_cmd", "cat_tr", "mpc_cat_tr", "naive_cdpc", "sac_off_tr"):
+        assert summary["methods"][method]["low"] <= summary["methods"][method]["high"], method
+    for decoder in ("dcc", "cmd", "cat_tr"):
+        assert 0.0 <= summary["preference_accuracy"][decoder]["mean"] <= 1.0, decoder
+    assert (project / "figures" / "cdpc" / "halfcheetah-3legs" / "fig12_naive_cdpc.pdf").is_file()

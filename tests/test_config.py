@@ -217,6 +217,11 @@ def test_profiles_replace_env_mappings_whole():
     ("mpc", "noise_on", "last", "one of first, all"),
     ("evaluation", "planners", ["cem", "ilqr"], "random_shooting"),
     ("target_models", "bc_top_fraction", 0.0, "(0, 1]"),
+    ("dcc", "rounds", 0, "integer >= 1"),
+    ("cmd", "lr", 0.0, "> 0"),
+    ("cat", "timesteps", "2e6", "integer"),
+    ("naive", "batch_pairs", -1, "integer >= 1"),
+    ("dcc_check", "expert_ratio", 1.5, "[0, 1]"),
 ])
 def test_cdpc_params(raw, section, key, value, expected):
     raw[section][key] = value
@@ -227,6 +232,12 @@ def test_cdpc_params(raw, section, key, value, expected):
 def test_more_elites_than_samples_is_refused(raw):
     raw["mpc"]["elites"] = raw["mpc"]["samples"] + 1
     assert "mpc.elites" in _error(raw)
+
+
+def test_cat_checkpoints_fall_between_rollouts(raw):
+    raw["cat"]["checkpoint_every"] = raw["cat"]["n_steps"] + 1
+    message = _error(raw)
+    assert "cat.checkpoint_every" in message and "multiple of cat.n_steps" in message
 
 
 def test_choices_match_the_library():

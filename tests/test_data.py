@@ -292,9 +292,15 @@ def test_zeroing_the_stored_rewards_after_labelling_changes_nothing_a_learner_co
 
 
 def _trained_weights(view, labels, folder) -> list[bytes]:
-    """A few steps of every CDPC learner on the learner's view: decoder, dynamics, BC."""
+    """A few steps of every learner on the learner's view: CDPC's decoder, dynamics and BC, the
+    preference reward model (SAC-Off-RM, naive CDPC), DCC and CMD."""
     import torch
 
+    from cdpc.baselines import train_reward_model
+    from cdpc.baselines.cmd import CMDSettings, train_cmd
+    from cdpc.baselines.correspondence import fit_source_model
+    from cdpc.baselines.dcc import DCCSettings, train_dcc
+    from cdpc.data import SourceDataset
     from cdpc.decoder_training import DecoderSettings, SourceSide, train_decoder
     from cdpc.envs.source_rewards import reacher_reward
     from cdpc.models import BCPolicy, EnsembleDynamics, Normalizer, StateDecoder, train_bc, train_dynamics
@@ -308,13 +314,26 @@ def _trained_weights(view, labels, folder) -> list[bytes]:
     train_dynamics(dynamics, view.transitions, iterations=3, batch_size=8, seed=0, progress=False)
     bc = BCPolicy(view.observations.shape[1], view.actions.shape[1])
     train_bc(bc, view.transitions.states, view.transitions.actions, iterations=3, batch_size=8, seed=0, progress=False)
-    return [p.detach().numpy().tobytes() for model in (decoder, dynamics, bc) for p in model.parameters()]
+    reward_model, _ = train_reward_model(view, labels.train(), iterations=3, batch_pairs=4, seed=0, progress=False)
+    # a stand-in source domain (the unsupervised baselines need one; its rewards are its own)
+    source = SourceDataset(env_id="stand-in", observations=view.observations, actions=view.actions,
+                           terminations=view.terminations, truncations=view.truncations,
+                           episode_lengths=view.episode_lengths, metadata={"domain": "source"},
+                           rewards=np.zeros(view.n_transitions), behaviour=np.array(["random"] * view.n_episodes))
+    source_model = fit_source_model(source, hidden=8, layers=1, iterations=3, seed=0, progress=False)
+    small = dict(batch_size=8, checkpoint_every=2, hidden=(8,), action_hidden=(8,), discriminator_hidden=(8,))
+    dcc = train_dcc(view, source, source_model, DCCSettings(rounds=1, steps_per_round=1, **small), seed=0,
+                    out_dir=folder / "dcc", progress=False)
+    cmd = train_cmd(view, source, source_model, CMDSettings(steps=2, **small), seed=0, out_dir=folder / "cmd",
+                    progress=False)
+    learners = (decoder, dynamics, bc, reward_model, dcc.state_map, dcc.source_action_map, cmd.state_map)
+    return [p.detach().numpy().tobytes() for model in learners for p in model.parameters()]
 
 
 # Code that may read true target rewards (DESIGN.md §4: the teacher, the *-TR baselines,
 # evaluation) and the one module that opens Minari files. Extend these sets deliberately.
 MAY_READ_TRUE_REWARDS = ("cdpc/data/__init__.py", "cdpc/data/firewall.py", "cdpc/data/preferences.py",
-                         "cdpc/evaluate.py", "cdpc/baselines/sac_off_tr.py", "cdpc/baselines/cat_tr.py",
+                         "cdpc/evaluate.py", "cdpc/baselines/sac_off_tr.py",
                          "notebooks/target_data.py")  # the teacher's stage
 MAY_OPEN_DATASET_FILES = ("cdpc/data/store.py",)
 

@@ -13,7 +13,7 @@ import torch
 from cdpc import mpc
 from cdpc.envs.source_rewards import halfcheetah_reward, reacher_reward
 from cdpc.imagination import Imagination
-from cdpc.models import BCPolicy, EnsembleDynamics, Normalizer, StateDecoder
+from cdpc.models import BCPolicy, EnsembleDynamics, MLPMap, Normalizer, StateDecoder
 
 # (d_tar, a, d_src, a_src, reward, dynamics hidden, dynamics layers): Reacher-3joints sizes,
 # and a HalfCheetah-sized source with a smaller, shallower dynamics model.
@@ -108,6 +108,22 @@ def test_open_loop_scores_arbitrary_sequences_like_cross_domain_score():
 
     expected = mpc.cross_domain_score(state, rollout, decoder, reward, a_src, gamma=GAMMA)(actions)
     close(make_imagination(models, sizes).score(state, actions), expected)
+
+
+def test_a_per_step_state_map_is_scored_like_cross_domain_score():
+    """The baselines' MLP state maps take the generic path: the same numbers as the reference."""
+    (bc, dynamics, _), sizes = make_models("reacher3")
+    d, a, a_src, reward = sizes
+    g = torch.Generator().manual_seed(5)
+    state_map = MLPMap(d, SIZES["reacher3"][2], in_normalizer=normalizer(d, g),
+                       out_normalizer=normalizer(SIZES["reacher3"][2], g)).eval()
+    models = [bc, dynamics, state_map]
+    state, noise = torch.randn(d, generator=g), 0.4 * torch.randn(9, H, a, generator=g)
+    ref_actions, ref_states, ref_scores = reference(models, sizes, state, noise)
+    actions, states, scores = make_imagination(models, sizes).closed_loop(state, noise)
+    close(actions, ref_actions)
+    close(scores, ref_scores)
+    assert not torch.equal(scores, make_imagination(make_models("reacher3")[0], sizes).closed_loop(state, noise)[2])
 
 
 def test_closed_loop_actions_respect_the_bounds():

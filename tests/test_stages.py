@@ -24,7 +24,12 @@ METRIC_TYPES = {
 CORE_STAGES = ("gridworld", "expert_source@Reacher-obsreward-v0", "expert_target@Reacher-3joints-v0",
                "data_target@Reacher-3joints-v0", "data_source@Reacher-obsreward-v0")
 CDPC_STAGES = ("models@reacher-3joints-0", "decoder@reacher-3joints-0-cdpc", "decoder@reacher-3joints-0-no_pref",
-               "evaluate@reacher-3joints-0", "baselines@reacher-3joints-0", "cdpc_figures@reacher-3joints")
+               "evaluate@reacher-3joints-0", "baselines@reacher-3joints-0", "dcc@reacher-3joints-0",
+               "cmd@reacher-3joints-0", "cat_tr@reacher-3joints-0", "naive@reacher-3joints-0",
+               "cdpc_figures@reacher-3joints")
+# the stages that read the planner's params (mpc): CDPC's evaluation and every baseline with a state decoder
+PLANNER_STAGES = ("evaluate@reacher-3joints-0", "dcc@reacher-3joints-0", "cmd@reacher-3joints-0",
+                  "cat_tr@reacher-3joints-0", "cdpc_figures@reacher-3joints")
 
 
 def _parameters_cell(notebook: str) -> dict:
@@ -98,12 +103,16 @@ def test_dvc_repro_is_incremental(project_copy):
     first = _dvc(project, "repro")
     for name in (*CORE_STAGES, *CDPC_STAGES):
         assert f"Running stage '{name}'" in first, name
-    for fig in ("fig6_decoder_performance", "fig7_without_preferences", "fig8_preference_accuracy", "planners"):
+    for fig in ("fig6_decoder_performance", "fig6_decoder_performance_all", "fig7_without_preferences",
+                "fig8_preference_accuracy", "fig8_preference_accuracy_all", "fig12_naive_cdpc", "planners"):
         assert (project / "figures" / "cdpc" / "reacher-3joints" / f"{fig}.png").stat().st_size > 1000, fig
     summary = json.loads((project / "metrics" / "cdpc_summary" / "reacher-3joints.json").read_text())
-    assert set(summary["methods"]) >= {"cdpc", "cdpc_no_pref", "untrained_decoder", "bc", "expert", "random",
+    assert set(summary["methods"]) == {"cdpc", "cdpc_no_pref", "untrained_decoder", "bc", "expert", "random",
                                        "zero_action", "cdpc_cem", "cdpc_mppi", "bc_top_10", "bc_top_20", "bc_top_50",
-                                       "sac_off_tr", "sac_off_rm"}
+                                       "sac_off_tr", "sac_off_rm", "dcc", "mpc_dcc", "cmd", "mpc_cmd", "cat_tr",
+                                       "mpc_cat_tr", "naive_cdpc"}
+    assert set(summary["preference_accuracy"]) == {"cdpc", "cdpc_no_pref", "untrained_decoder", "dcc", "cmd", "cat_tr"}
+    assert summary["target_interactions"]["cat_tr"] >= 128  # the smoke budget, plus the normaliser's steps
     assert set(summary["targets"]) == {"cdpc_above_bc", "cdpc_above_cdpc_no_pref", "cdpc_above_untrained_decoder",
                                        "cdpc_normalized_score_at_least_0.9"}
     second = _dvc(project, "repro")
@@ -112,11 +121,11 @@ def test_dvc_repro_is_incremental(project_copy):
     # A comment reruns nothing...
     (project / "params.yaml").write_text(text + "# a note\n")
     assert "Running stage" not in _dvc(project, "repro")
-    # ...a planner param reruns the evaluation and its figures only...
+    # ...a planner param reruns the stages that plan, and the figures, only...
     (project / "params.yaml").write_text(text.replace("samples: 8", "samples: 9"))
     rerun = _dvc(project, "repro")
-    assert "Running stage 'evaluate@reacher-3joints-0'" in rerun and "Running stage 'cdpc_figures@reacher-3joints'" in rerun
-    assert rerun.count("Running stage") == 2
+    assert all(f"Running stage '{name}'" in rerun for name in PLANNER_STAGES)
+    assert rerun.count("Running stage") == len(PLANNER_STAGES)
     # ...a gridworld param reruns the gridworld only...
     text = text.replace("samples: 8", "samples: 9").replace("n_inits: 2\n", "n_inits: 3\n")
     (project / "params.yaml").write_text(text)

@@ -1,20 +1,24 @@
-"""The paper's baselines, compared with CDPC under the same evaluation protocol.
+"""The paper's baselines, compared with CDPC under the same evaluation protocol (`cdpc.protocol`).
 
-  DCC          Zhang et al. 2021: state decoder and action encoder from unpaired data by
-               dynamics cycle consistency (frozen source model) + adversarial terms   (not yet)
-  CMD          Gui et al. 2023: unsupervised cross-morphology adaptation              (not yet)
-  CAT-TR       You et al. 2022: PPO in the target with the true reward, guided by
-               pi_src through learned correspondences (privileged)                    (not yet)
-  SAC-Off-TR   offline SAC on D_tar with the true target reward (privileged):
-               `train_offline_sac` on `true_reward_transitions`                       (here)
+  DCC          Zhang et al. 2021: state map and action maps from unpaired data by dynamics
+               cycle consistency through a frozen source model, plus adversarial terms;
+               pi_src acts through the maps. No target reward, no preferences   `dcc`
+  CMD          Gui et al. 2023, built from its description (no public code): transition-level
+               adversarial alignment + dynamics cycle consistency, maps trained jointly  `cmd`
+               (what DCC and CMD share: `correspondence`; the no-CII check: `permuted`)
+  CAT-TR       You et al. 2022: PPO in the target with the TRUE reward, through pi_src and
+               learned state and action encoders (privileged: reward and interaction)  `cat`
+  SAC-Off-TR   offline SAC on D_tar with the TRUE target reward (privileged):
+               `train_offline_sac` on `true_reward_transitions`               `offline_sac`, `sac_off_tr`
   SAC-Off-RM   offline SAC on D_tar with a reward model fitted to the preferences:
-               `train_reward_model`, `predicted_rewards`, then `train_offline_sac`    (here)
+               `train_reward_model`, `predicted_rewards`, then `train_offline_sac`  `reward_model`
   BC-top-X%    behaviour cloning of the preference-ranked best X% of D_tar:
-               `cdpc.models.train_bc` on `cdpc.data.top_fraction`                     (exists)
-  naive CDPC   App. B: decoder and action encoder both by preference consistency,
-               pi_src acting through them (Fig. 12)                                   (not yet)
+               `cdpc.models.train_bc` on `cdpc.data.top_fraction`
+  naive CDPC   App. B / Fig. 12: CDPC's decoder, and an action encoder trained by preference
+               consistency against the SAC-Off-RM reward model; pi_src acts through both  `naive`
 
 Offline SAC here is plain SAC on a fixed buffer, with no conservatism (see offline_sac).
+Each module is imported by its stage's notebook; only the offline pieces are re-exported here.
 """
 
 from cdpc.baselines.offline_sac import train_offline_sac

@@ -1,0 +1,97 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#   kernelspec:
+#     display_name: Python (cdpc)
+#     language: python
+#     name: cdpc
+# ---
+
+# %% [markdown]
+# # CAT-TR: PPO in the target with the true reward, through a frozen source policy
+#
+# CAT (You et al. 2022) learns the state-action correspondence *by acting*: the target policy
+# is a_tar ~ N(H(π_src(G(s_tar))), σ), with G a state encoder (target → source), H an action
+# encoder (source → target) and π_src the frozen source expert; PPO trains G, H, σ and a value
+# network on the **true target reward** from `cat.timesteps` interactions with the target env.
+# It is the privileged baseline of the paper: it uses the reward the other methods never see,
+# and target interaction they never get (its budget is reported beside its return).
+#
+# Its G is a target→source state decoder too, so it is also measured like CDPC's: the same
+# planner with G as the decoder (Fig. 6, along PPO's training), and G's preference accuracy (Fig. 8).
+
+# %% tags=["parameters"]
+task = "reacher-3joints"
+seed = 0
+gamma = 0.99
+cat = {"timesteps": 204800, "n_steps": 2048, "n_epochs": 10, "batch_size": 64, "learning_rate": 0.0003,
+       "clip_range": 0.2, "checkpoint_every": 20480}
+mpc = {"horizon": 20, "samples": 50, "noise_std": 0.05, "noise_on": "all", "iterations": 3, "elites": 5,
+       "init_std": 0.05, "temperature": 1.0}
+evaluation = {"episodes": 20, "validation_episodes": 5, "planners": ["random_shooting", "cem", "mppi"]}
+max_episode_steps = 0
+
+# %%
+import pandas as pd
+from IPython.display import display
+
+from cdpc import config, data as datasets, evaluate, plots
+from cdpc.baselines.cat import CATSettings, cat_policy, checkpoint_iterations, checkpoint_path, train_cat
+from cdpc.io import write_json, write_text
+from cdpc.models import MLPMap
+from cdpc.paths import project_root
+from cdpc.protocol import Protocol
+from cdpc.study import TaskFiles
+from cdpc.threads import torch_threads
+
+config.validate_section("cat", cat)
+planner_settings = config.validate_section("mpc", mpc)
+eval_settings = config.validate_section("evaluation", evaluation)
+config.validate_section("decoder", {"gamma": gamma}, partial=True)
+config.validate_section("data", {"max_episode_steps": max_episode_steps}, partial=True)
+config.validate_section("study", {"tasks": [task], "seeds": [seed]})
+settings = CATSettings.from_dict(cat)
+files = TaskFiles(project_root(), task)
+protocol = Protocol(files, seed, planner=planner_settings, evaluation=eval_settings, gamma=gamma,
+                    max_episode_steps=max_episode_steps)
+plots.apply_style()
+
+# %% [markdown]
+# ## PPO through the correspondences (or resume)
+
+# %%
+out = files.run(seed) / "cat_tr"
+source_states = datasets.load_source_dataset(files.source_dataset).observations  # G's output statistics
+result = train_cat(protocol.domains.target_id, files.source_expert, settings, seed=seed, out_dir=out,
+                   max_episode_steps=max_episode_steps, source_states=source_states)
+rollouts = pd.DataFrame({"step": result.log["timesteps"], "return_mean": result.log["window_return_mean"],
+                         "return_std": 0.0})  # SB3's window: the last 100 training episodes
+fig = plots.plot_learning_curve(rollouts, f"{task}: CAT-TR training episodes (seed {seed}, with exploration)")
+print(f"target interactions: {result.interactions}")
+
+# %% [markdown]
+# ## Final returns, G in the planner, and the decoder curve (validation episodes)
+
+# %%
+with torch_threads(1):
+    returns = {"cat_tr": protocol.returns(cat_policy(result.model), "CAT-TR"),
+               "mpc_cat_tr": protocol.returns(protocol.agent(result.state_encoder), "planner + CAT's G")}
+    accuracy = protocol.accuracy(result.state_encoder)
+    curve = protocol.decoder_curve(
+        "mpc_cat_tr", ((t, MLPMap.load(checkpoint_path(out, t))) for t in checkpoint_iterations(out)))
+display(pd.DataFrame(evaluate.method_metrics(returns)).T, curve)
+
+# %%
+metrics_dir = files.metrics(seed)
+metrics_dir.mkdir(parents=True, exist_ok=True)
+write_text(metrics_dir / "cat_tr_returns.csv", evaluate.returns_table(returns).to_csv(index=False))
+write_text(metrics_dir / "cat_tr_curve.csv", curve.to_csv(index=False))
+write_json(metrics_dir / "cat_tr.json", {
+    "task": task, "seed": seed, "episodes": eval_settings.episodes, "target_interactions": int(result.interactions),
+    "methods": evaluate.method_metrics(returns, preference_accuracy={"cat_tr": accuracy, "mpc_cat_tr": accuracy},
+                                       target_interactions={"cat_tr": int(result.interactions)}),
+})
