@@ -273,13 +273,20 @@ def mean_and_interval(values: np.ndarray) -> tuple[float, float, float]:
 
 def plot_decoder_curve(curve: pd.DataFrame, reference: dict[str, float], title: str, value: str = "return_mean",
                        ylabel: str = "average validation return", methods: list[str] | None = None,
-                       xlabel: str = "decoder training iterations") -> plt.Figure:
+                       xlabel: str = "decoder training iterations", per_seed: bool = False) -> plt.Figure:
     """Fig. 6 / 7: `value` against decoder training iterations, mean and 95% band over seeds.
 
     curve: method, seed, iteration, `value`; reference: horizontal lines, e.g. {"expert": R}.
+    per_seed: also each seed's own curve (thin), where a band over few seeds says little.
     """
     fig, ax = plt.subplots(figsize=(5.2, 3.4))
-    _draw_curves(ax, curve, reference, value, methods or list(dict.fromkeys(curve["method"])))
+    methods = methods or list(dict.fromkeys(curve["method"]))
+    _draw_curves(ax, curve, reference, value, methods)
+    if per_seed:
+        for method in methods:
+            for index, (_, group) in enumerate(curve[curve["method"] == method].groupby("seed")):
+                ax.plot(group["iteration"], group[value], color=METHOD_COLORS.get(method), lw=0.8, alpha=0.6,
+                        ls="--", label="each seed" if index == 0 else None)
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.set_title(title)

@@ -160,13 +160,14 @@ plots.save(fig8c, files.figures / "fig8_preference_accuracy_all")
 # ## Fig. 12: the naive method of App. B (π_src through CDPC's decoder and an action encoder)
 #
 # Its return along the action encoder's training (validation episodes; iteration 0 is the
-# untrained encoder), with the expert's and BC's levels on the same episodes.
+# untrained encoder), with the expert's and BC's levels on the same episodes; the seeds'
+# own curves dashed (a t-band over three seeds this far apart says little).
 
 # %%
 if "naive" in stages:
     fig12 = plots.plot_decoder_curve(curves, references, methods=["naive_cdpc"],
                                      title=f"{task}: naive CDPC (App. B)",
-                                     xlabel="action-encoder training iterations")
+                                     xlabel="action-encoder training iterations", per_seed=True)
     plots.save(fig12, files.figures / "fig12_naive_cdpc")
 
 # %% [markdown]
