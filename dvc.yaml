@@ -230,6 +230,7 @@ stages:
     deps:
       - notebooks/baselines.py
       - cdpc/baselines/__init__.py
+      - cdpc/baselines/bc_top.py
       - cdpc/baselines/offline_sac.py
       - cdpc/baselines/reward_model.py
       - cdpc/baselines/sac_off_tr.py

@@ -39,14 +39,13 @@ max_episode_steps = 0
 # %%
 import numpy as np
 import pandas as pd
-import torch
 from IPython.display import display
 
 from cdpc import config, data as datasets, evaluate, experts, plots
 from cdpc.baselines import predicted_rewards, train_offline_sac, train_reward_model, true_reward_transitions
+from cdpc.baselines.bc_top import clone_top_fraction
 from cdpc.envs import make_env, pair
 from cdpc.io import write_json, write_text
-from cdpc.models import BCPolicy, Normalizer, train_bc
 from cdpc.paths import project_root
 from cdpc.study import TaskFiles
 from cdpc.threads import torch_threads
@@ -76,12 +75,8 @@ policies = {}
 ranking = datasets.fit_bradley_terry(labels.train(), target.n_episodes)
 with torch_threads(1):
     for fraction in settings.bc_fractions:
-        rows = np.isin(target.transitions.episode_index, datasets.top_fraction(ranking, fraction))
-        torch.manual_seed(seed * 1000 + 10)
-        bc = BCPolicy(target.observations.shape[1], target.actions.shape[1], low=low, high=high,
-                      state_normalizer=Normalizer.from_data(target.transitions.states[rows]))
-        train_bc(bc, target.transitions.states[rows], target.transitions.actions[rows],
-                 iterations=settings.bc_iterations, batch_size=sac["batch_size"], seed=seed * 1000 + 10)
+        bc, _ = clone_top_fraction(target, ranking, fraction, low=low, high=high, iterations=settings.bc_iterations,
+                                   batch_size=sac["batch_size"], seed=seed * 1000 + 10)
         bc.save(out / f"bc_top_{round(100 * fraction)}.pt")
         policies[f"bc_top_{round(100 * fraction)}"] = bc.act
 

@@ -198,3 +198,26 @@ def test_true_reward_transitions_follow_the_transition_order(tmp_path):
     assert np.array_equal(rewards, np.concatenate(read_true_rewards(path)))
     assert np.array_equal(rewards, np.concatenate([e.rewards for e in episodes]).astype(np.float64))
     assert rewards.shape == (load_learner_dataset(path).n_transitions,)
+
+
+def test_bc_top_clones_the_episodes_the_ranking_puts_first():
+    """BC-top-X% fits the actions of the best-ranked episodes only, whatever the others did."""
+    from cdpc.baselines.bc_top import clone_top_fraction
+
+    rng = np.random.default_rng(0)
+    episodes, steps = 10, 12
+    good = np.arange(episodes) < 3  # the ranking puts episodes 0, 1, 2 first
+    fields = {"observations": [rng.normal(size=(steps + 1, 4)) for _ in range(episodes)],
+              "actions": [np.full((steps, 2), 0.5 if g else -0.5) for g in good],
+              "terminations": [np.zeros(steps, bool)] * episodes, "truncations": [np.ones(steps, bool)] * episodes}
+    target = TargetDataset(env_id="toy", **flat_layout(fields))
+    ranking = np.where(good, 1.0, 0.0) + 0.01 * np.arange(episodes)[::-1]
+    with torch_threads(1):
+        policy, losses = clone_top_fraction(target, ranking, 0.3, low=-1.0, high=1.0, iterations=300,
+                                            batch_size=16, seed=0, progress=False)
+    assert losses[-1] < losses[0]
+    np.testing.assert_allclose(policy.act(target.observations), 0.5, atol=0.05)
+    with pytest.raises(ValueError, match="ranking must score the 10 episodes"):
+        clone_top_fraction(target, ranking[:5], 0.3, low=-1.0, high=1.0, iterations=1, batch_size=4, seed=0)
+    with pytest.raises(TypeError, match="TargetDataset"):
+        clone_top_fraction(fields, ranking, 0.3, low=-1.0, high=1.0, iterations=1, batch_size=4, seed=0)

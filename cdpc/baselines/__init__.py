@@ -13,7 +13,7 @@
   SAC-Off-RM   offline SAC on D_tar with a reward model fitted to the preferences:
                `train_reward_model`, `predicted_rewards`, then `train_offline_sac`  `reward_model`
   BC-top-X%    behaviour cloning of the preference-ranked best X% of D_tar:
-               `cdpc.models.train_bc` on `cdpc.data.top_fraction`
+               `cdpc.models.train_bc` on `cdpc.data.top_fraction`                `bc_top`
   naive CDPC   App. B / Fig. 12: CDPC's decoder, and an action encoder trained by preference
                consistency against the SAC-Off-RM reward model; pi_src acts through both  `naive`
 
