@@ -30,9 +30,9 @@ setup: $(STAMP)
 repro: $(STAMP)
 	$(BIN)/dvc repro
 
-## The test suite (smoke profile; under 10 minutes on 2 cores).
+## The test suite (smoke profile; both cores, pytest-xdist; under 10 minutes on 2 cores).
 test: $(STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n 2 --maxschedchunk 1
 
 ## JupyterLab with the project kernel; notebooks/*.py open as notebooks through jupytext.
 lab: $(STAMP)

@@ -1,6 +1,7 @@
-"""Benchmark one cross-domain MPC control step of each planner on CPU (issue 5's speed target).
+"""Benchmark one cross-domain MPC control step of each planner (issue 5's speed target).
 
     .venv/bin/python benchmarks/bench_mpc.py [--repeats 20] [--threads 1 2] [--samples 50 1000]
+                                             [--device cpu|cuda]
 
 A control step = everything the agent does between observing s_t and acting, at h = 20 on
 Reacher-3joints sizes (target state 13, action 3; source state 10, source action 2):
@@ -18,6 +19,10 @@ action). `--hidden 200 --layers 3` gives the default profile's dynamics model.
 Targets (issue 5): <= 5 ms at m = 50, <= 20 ms at m = 1000 (the authors' code: 237 ms at m = 50).
 A second table times the planners alone on a toy score (-|actions|², no models): the
 planners' own overhead, separated from the cost of the models they call.
+A last table gives the compute floor: the multiply-adds of one paper-planner control step,
+counted from the models' layer shapes, divided by the fp32 matrix-product rate measured on
+this machine (a 2048 x 2048 x 2048 product, the rate at which small products can only do
+worse). No implementation reaches it; a target below it cannot be met on this machine.
 Prints markdown tables.
 """
 
@@ -30,7 +35,7 @@ import time
 import torch
 from cdpc import mpc
 from cdpc.envs.source_rewards import reacher_reward
-from cdpc.models import BCPolicy, EnsembleDynamics, StateDecoder
+from cdpc.models import BCPolicy, EnsembleDynamics, EnsembleLinear, StateDecoder
 
 D_TAR, A_TAR, D_SRC, A_SRC, HORIZON, MEMBERS = 13, 3, 10, 2, 20, 5
 
@@ -38,8 +43,8 @@ D_TAR, A_TAR, D_SRC, A_SRC, HORIZON, MEMBERS = 13, 3, 10, 2, 20, 5
 class SpreadDynamics:
     """The project's EnsembleDynamics as the planners use it: candidate i by member i mod M."""
 
-    def __init__(self, layers: int, hidden: int):
-        self.model = EnsembleDynamics(D_TAR, A_TAR, members=MEMBERS, hidden=hidden, layers=layers).eval()
+    def __init__(self, layers: int, hidden: int, device: torch.device):
+        self.model = EnsembleDynamics(D_TAR, A_TAR, members=MEMBERS, hidden=hidden, layers=layers).to(device).eval()
 
     def step(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         return self.model.predict(states, actions, member="spread")
@@ -52,15 +57,38 @@ class SpreadDynamics:
         return torch.stack(states, 1)
 
 
-def median_ms(run, repeats: int, warmup: int = 3) -> float:
-    """Median wall time of `run()` in ms over `repeats` calls after `warmup` calls."""
+def median_ms(run, repeats: int, warmup: int = 3, device: torch.device = torch.device("cpu")) -> float:
+    """Median wall time of `run()` in ms over `repeats` calls after `warmup` calls (on CUDA,
+    up to the end of the work it queued)."""
+    synchronize = torch.cuda.synchronize if device.type == "cuda" else (lambda: None)
     times = []
     for i in range(repeats + warmup):
+        synchronize()
         start = time.perf_counter()
         run()
+        synchronize()
         if i >= warmup:
             times.append(time.perf_counter() - start)
     return 1e3 * statistics.median(times)
+
+
+def multiply_adds_per_candidate(policy: BCPolicy, dynamics: EnsembleDynamics, decoder: StateDecoder,
+                                horizon: int) -> int:
+    """Multiply-adds one candidate costs in a paper-planner step: h BC and dynamics steps
+    (one member), h + 1 decoder steps (the LSTM reads the start state too)."""
+    bc = sum(m.in_features * m.out_features for m in policy.net if isinstance(m, torch.nn.Linear))
+    member = sum(m.weight.shape[1] * m.weight.shape[2] for m in dynamics.net if isinstance(m, EnsembleLinear))
+    lstm = decoder.lstm
+    cell = 4 * lstm.hidden_size * (lstm.input_size + lstm.hidden_size)
+    head = sum(m.in_features * m.out_features for m in decoder.head if isinstance(m, torch.nn.Linear))
+    return horizon * (bc + member) + (horizon + 1) * (cell + head)
+
+
+def matmul_rate(threads: int, device: torch.device, size: int = 2048, repeats: int = 7) -> float:
+    """fp32 multiply-adds per second of a size^3 matrix product with `threads` threads."""
+    torch.set_num_threads(threads)
+    a, b = torch.randn(size, size, device=device), torch.randn(size, size, device=device)
+    return size ** 3 / (median_ms(lambda: a @ b, repeats, warmup=3, device=device) / 1e3)
 
 
 def control_step(name: str, samples: int, state, dynamics, decoder, policy, planner) -> torch.Tensor:
@@ -92,17 +120,21 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, default=3, help="CEM/MPPI iterations (m samples each)")
     parser.add_argument("--layers", type=int, default=5, help="hidden layers per dynamics member")
     parser.add_argument("--hidden", type=int, default=250, help="width of the dynamics members' layers")
+    parser.add_argument("--device", choices=["cpu", "cuda"], default="cpu")
     args = parser.parse_args()
+    if args.device == "cuda" and not torch.cuda.is_available():
+        parser.error("--device cuda: no CUDA device is visible to torch here")
+    device = torch.device(args.device)
 
     torch.manual_seed(0)
-    dynamics = SpreadDynamics(args.layers, args.hidden)
-    decoder, policy = StateDecoder(D_TAR, D_SRC).eval(), BCPolicy(D_TAR, A_TAR).eval()
-    state = torch.randn(D_TAR)
+    dynamics = SpreadDynamics(args.layers, args.hidden, device)
+    decoder, policy = StateDecoder(D_TAR, D_SRC).to(device).eval(), BCPolicy(D_TAR, A_TAR).to(device).eval()
+    state = torch.randn(D_TAR, device=device)
     names = ["random shooting (closed-loop BC, paper)", "random shooting (open-loop)",
              f"CEM ({args.iterations} iterations)", f"MPPI ({args.iterations} iterations)"]
 
-    print(f"dynamics: {MEMBERS} members x {args.layers} hidden layers of {args.hidden}; h = {HORIZON}; "
-          f"median of {args.repeats} control steps (ms)\n")
+    print(f"device: {device}; dynamics: {MEMBERS} members x {args.layers} hidden layers of {args.hidden}; "
+          f"h = {HORIZON}; median of {args.repeats} control steps (ms)\n")
     print("| planner | m | " + " | ".join(f"{t} thread{'s' * (t > 1)}" for t in args.threads) + " |")
     print("|---|---|" + "---|" * len(args.threads))
     for name in names:
@@ -113,7 +145,7 @@ def main() -> None:
                 planner = make_planner(name, samples, args.iterations)
                 with torch.inference_mode():
                     ms = median_ms(lambda: control_step(name, samples, state, dynamics, decoder, policy, planner),
-                                   args.repeats)
+                                   args.repeats, device=device)
                 cells.append(f"{ms:.1f}")
             print(f"| {name} | {samples} | " + " | ".join(cells) + " |", flush=True)
     for planner_name in mpc.PLANNERS:
@@ -125,13 +157,13 @@ def main() -> None:
                                            action_high=1.0, seed=0, iterations=args.iterations)
                 agent = mpc.CrossDomainMPC(planner, policy, dynamics.model, decoder, reacher_reward, A_SRC,
                                            noise_std=0.1, noise_on="all")
-                cells.append(f"{median_ms(lambda: agent.plan(state), args.repeats):.1f}")
+                cells.append(f"{median_ms(lambda: agent.plan(state), args.repeats, device=device):.1f}")
             print(f"| agent: {planner_name} | {samples} | " + " | ".join(cells) + " |", flush=True)
 
     print(f"\nplanners alone, toy score -|actions|^2 (ms)\n")
     print("| planner | m | " + " | ".join(f"{t} thread{'s' * (t > 1)}" for t in args.threads) + " |")
     print("|---|---|" + "---|" * len(args.threads))
-    nominal = torch.zeros(HORIZON, A_TAR)
+    nominal = torch.zeros(HORIZON, A_TAR, device=device)
     for name in names[1:]:
         for samples in args.samples:
             cells = []
@@ -139,9 +171,21 @@ def main() -> None:
                 torch.set_num_threads(threads)
                 planner = make_planner(name, samples, args.iterations)
                 ms = median_ms(lambda: planner.plan(nominal, lambda actions: -actions.square().sum((-2, -1))),
-                               args.repeats)
+                               args.repeats, device=device)
                 cells.append(f"{ms:.2f}")
             print(f"| {name} | {samples} | " + " | ".join(cells) + " |", flush=True)
+
+    per_candidate = multiply_adds_per_candidate(policy, dynamics.model, decoder, HORIZON)
+    rates = {threads: matmul_rate(threads, device) for threads in args.threads}
+    print(f"\ncompute floor of one paper-planner step: {per_candidate / 1e6:.2f} M multiply-adds a candidate; "
+          "fp32 matrix-product rate here: " + ", ".join(f"{2 * r / 1e9:.0f} GFLOP/s with {t}" for t, r in rates.items())
+          + " thread(s)\n")
+    print("| m | multiply-adds | " + " | ".join(f"floor, {t} thread{'s' * (t > 1)} (ms)" for t in args.threads) + " |")
+    print("|---|---|" + "---|" * len(args.threads))
+    for samples in args.samples:
+        work = per_candidate * samples
+        print(f"| {samples} | {work / 1e9:.2f} G | " + " | ".join(f"{1e3 * work / rates[t]:.1f}" for t in args.threads)
+              + " |", flush=True)
 
 
 if __name__ == "__main__":

@@ -7,6 +7,10 @@ import os
 # Headless rendering, chosen before anything imports mujoco.
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+# Under `pytest -n 2` each worker (and the stages it starts) keeps to one core, before torch
+# is imported: two workers with two threads each would contend for the machine's two cores.
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import shutil
 from pathlib import Path
@@ -38,3 +42,12 @@ def make_project_copy(dest: Path, profile: str = "smoke", overrides: dict | None
 @pytest.fixture
 def project_copy(tmp_path: Path):
     return lambda **kw: make_project_copy(tmp_path, **kw)
+
+
+# The end-to-end pipeline runs take minutes each and the rest of the suite about as long:
+# collected first, `pytest -n 2` (the Makefile's) starts them on their own workers at once.
+LONG_TESTS = ("test_dvc_repro_is_incremental", "test_halfcheetah_3legs_runs_every_cdpc_stage")
+
+
+def pytest_collection_modifyitems(items: list) -> None:
+    items.sort(key=lambda item: item.name not in LONG_TESTS)  # stable: the rest keep their order

@@ -93,6 +93,12 @@ def _dvc(project, *args) -> str:
     return result.stdout
 
 
+def _stale_stages(project) -> set[str]:
+    """The stages `dvc status` says a repro would run (each is a line `name:` at column 0)."""
+    lines = _dvc(project, "status").splitlines()
+    return {line[:-1] for line in lines if line.endswith(":") and not line[0].isspace()}
+
+
 def test_dvc_repro_is_incremental(project_copy):
     """repro runs every stage; a second repro does nothing; a param reruns only its readers."""
     tiny = {"gridworld": {"n_inits": 2, "steps": 20}}
@@ -132,11 +138,13 @@ def test_dvc_repro_is_incremental(project_copy):
     rerun = _dvc(project, "repro")
     assert "Running stage 'gridworld'" in rerun and rerun.count("Running stage") == 1
     # ...and a teacher param reruns the target data and what learns from it, never the experts.
+    # The data stage runs for real; what learns from it is read off `dvc status` instead of
+    # rerun (its 11 stages would take minutes).
     (project / "params.yaml").write_text(text.replace("flip_ratio: 0.0", "flip_ratio: 0.1"))
-    rerun = _dvc(project, "repro")
-    assert "Running stage 'data_target@Reacher-3joints-v0'" in rerun
-    assert all(f"Running stage '{name}'" in rerun for name in CDPC_STAGES)
-    assert rerun.count("Running stage") == 1 + len(CDPC_STAGES)
+    assert _stale_stages(project) == {"data_target@Reacher-3joints-v0"}
+    _dvc(project, "repro", "data_target@Reacher-3joints-v0")
+    # naive and the figures read only those stages' outputs: they rerun after them
+    assert _stale_stages(project) == set(CDPC_STAGES) - {"naive@reacher-3joints-0", "cdpc_figures@reacher-3joints"}
     assert "zero_dcc_loss_decoders" in _dvc(project, "metrics", "show")
     assert "preferences.flip_ratio" in _dvc(project, "params", "diff")
 

@@ -52,7 +52,7 @@ import torch
 from tqdm.auto import tqdm
 
 from cdpc import losses
-from cdpc.baselines.reward_model import RewardModel, _padded_episode_rows
+from cdpc.baselines.reward_model import RewardModel, padded_episode_rows
 from cdpc.data.source import SourceDataset
 from cdpc.experts import policy_actions
 from cdpc.models import MLPMap, Normalizer, StateDecoder
@@ -155,7 +155,7 @@ class EncodedSourceEpisodes:
         self.lengths = torch.as_tensor(np.array(source.episode_lengths))
 
     def batch(self, episodes: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-        rows, mask = _padded_episode_rows(self.starts[episodes], self.lengths[episodes])
+        rows, mask = padded_episode_rows(self.starts[episodes], self.lengths[episodes])
         return self.states[rows], self.actions[rows], self.next_states[rows], mask
 
 

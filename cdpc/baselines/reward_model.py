@@ -63,7 +63,7 @@ class RewardModel(Checkpointed):
         return self.net(self.input_normalizer.normalize(features)).squeeze(-1)
 
 
-def _padded_episode_rows(starts: torch.Tensor, lengths: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+def padded_episode_rows(starts: torch.Tensor, lengths: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Transition rows [B, T_max] of B episodes given their first rows and lengths [B], and
     the mask [B, T_max] of the real ones.
 
@@ -123,7 +123,7 @@ def train_reward_model(dataset: TargetDataset, labels: PreferenceLabels, *, iter
         pairs = torch.randint(len(targets), (batch_pairs,), generator=generator)
         # Both episodes of every pair in one forward pass: [2B, T_max] rows, masked sums.
         episodes = torch.cat([first[pairs], second[pairs]])
-        rows, mask = _padded_episode_rows(episode_starts[episodes], episode_lengths[episodes])
+        rows, mask = padded_episode_rows(episode_starts[episodes], episode_lengths[episodes])
         rows, mask = rows.to(model.device), mask.to(model.device)
         episode_returns = (model(features[rows]) * mask).sum(dim=1)
         loss = preference_loss(episode_returns[:batch_pairs], episode_returns[batch_pairs:],
