@@ -1,5 +1,6 @@
-# The study's pipeline. Each notebook stage runs `python -m cdpc.stage NAME`, which
-# validates params.yaml, then executes notebooks/NAME.py with `papermill -k cdpc`.
+# The study's pipeline. Each stage runs `python -m cdpc.stage NAME [ITEM]`, which validates
+# params.yaml, then executes the stage's notebook (the notebooks/*.py among its deps) with
+# `papermill -k cdpc`.
 # persist: outputs are replaced only when a run succeeds (DVC would otherwise delete them
 # before the command starts, even if it then fails on a bad parameter).
 stages:

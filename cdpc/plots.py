@@ -109,8 +109,10 @@ def plot_cii_example(world, trajectory: np.ndarray, decoded: list[tuple[str, np.
     draw_grid(axes[0], world, target_labels, trajectory, color="#444444", title="target domain (binary): τ")
     colors = ["#0072B2", "#D55E00", "#CC79A7"]
     for ax, (name, states, ret), color in zip(axes[1:], decoded, colors):
-        draw_grid(ax, world, source_labels, states, color=color, title=f"source (decimal): {name}(τ)\nreturn = {ret:g}")
-    fig.suptitle("Both decoders have zero dynamics-cycle loss; only preferences tell them apart", y=1.02)
+        draw_grid(ax, world, source_labels, states, color=color, title=f"source (decimal): {name}⁻¹(τ)\nreturn = {ret:g}")
+    # the transition form of the loss; with an optimal π_src's action (Eq. 3) φ_α would not be at zero
+    fig.suptitle("Both decoders have zero dynamics-cycle loss (transition form, best action map);\n"
+                 "only the returns of the decoded trajectories, i.e. preferences, tell them apart", y=1.06)
     return fig
 
 
@@ -122,9 +124,10 @@ def plot_dcc_enumeration(losses: np.ndarray, n_zero: int, n_consistent: int, n_p
     ax_hist.bar([0], [counts.get(0, 0)], width=0.8, color=PALETTE["DCC"])
     ax_hist.set_yscale("log")
     ax_hist.set_ylim(bottom=0.7)
-    ax_hist.annotate(f"{counts.get(0, 0)} decoders", xy=(0, counts.get(0, 0)), xytext=(6, 30), textcoords="offset points",
-                     color=PALETTE["DCC"], arrowprops={"arrowstyle": "->", "color": PALETTE["DCC"]})
-    ax_hist.set_xlabel("DCC loss of the decoder (best action bijection)")
+    # the label sits above the short bars left of the hump (data coordinates, log y)
+    ax_hist.annotate(f"{counts.get(0, 0)} decoders", xy=(0, counts.get(0, 0)), xytext=(2, 3000),
+                     textcoords="data", color=PALETTE["DCC"], arrowprops={"arrowstyle": "->", "color": PALETTE["DCC"]})
+    ax_hist.set_xlabel("DCC loss of the decoder (Σ squared cell distances, best action bijection)")
     ax_hist.set_ylabel("number of decoders")
     ax_hist.set_title(f"all {len(losses):,} decoders: {n_zero} at zero loss")
     bars = {
@@ -137,7 +140,8 @@ def plot_dcc_enumeration(losses: np.ndarray, n_zero: int, n_consistent: int, n_p
     ax_bar.set_ylim(0, max(bars.values()) + 0.8)
     ax_bar.set_yticks(range(0, max(bars.values()) + 1))
     ax_bar.set_ylabel("decoders")
-    ax_bar.set_title(f"preferences alone keep {n_preference_consistent_all:,}", fontsize=9)
+    ax_bar.set_title(f"both are needed: preferences alone\nkeep {n_preference_consistent_all:,} of the {len(losses):,} decoders",
+                     fontsize=9)
     fig.tight_layout()
     return fig
 
@@ -239,15 +243,22 @@ METHOD_LABELS = {
     "cdpc": "CDPC (random shooting)", "cdpc_no_pref": "CDPC w/o L_pref", "untrained_decoder": "untrained decoder",
     "cdpc_cem": "CDPC + CEM", "cdpc_mppi": "CDPC + MPPI", "bc": "BC", "expert": "target expert",
     "random": "uniform random", "zero_action": "zero action", "bc_top_10": "BC-top-10%", "bc_top_20": "BC-top-20%",
-    "bc_top_50": "BC-top-50%", "sac_off_tr": "SAC-Off-TR", "sac_off_rm": "SAC-Off-RM",
-    "dcc": "DCC (pi_src through its maps)", "cmd": "CMD (pi_src through its maps)", "cat_tr": "CAT-TR (PPO)",
-    "naive_cdpc": "naive CDPC (action encoder)",
-    "mpc_dcc": "planner + DCC decoder", "mpc_cmd": "planner + CMD decoder", "mpc_cat_tr": "planner + CAT decoder",
+    "bc_top_50": "BC-top-50%", "sac_off_tr": "SAC-Off-TR (true reward)", "sac_off_rm": "SAC-Off-RM",
+    "dcc": "DCC (π_src through its maps)", "cmd": "CMD (π_src through its maps)",
+    "cat_tr": "CAT-TR (PPO, true reward)", "naive_cdpc": "naive CDPC (action encoder)",
+    "mpc_dcc": "planner + DCC decoder", "mpc_cmd": "planner + CMD decoder", "mpc_cat_tr": "planner + CAT-TR decoder",
+}
+# A decoder's own name, where the quantity is the decoder's (preference accuracy), not a policy's.
+DECODER_LABELS = {
+    "cdpc": "CDPC", "cdpc_no_pref": "CDPC w/o L_pref", "untrained_decoder": "untrained decoder", "dcc": "DCC",
+    "cmd": "CMD", "cat_tr": "CAT-TR (true reward)", "mpc_dcc": "DCC", "mpc_cmd": "CMD",
+    "mpc_cat_tr": "CAT-TR (true reward)",
 }
 METHOD_COLORS = {
-    "cdpc": PALETTE["CDPC"], "cdpc_no_pref": "#D55E00", "untrained_decoder": "#BBBBBB", "cdpc_cem": "#009E73",
-    "cdpc_mppi": "#CC79A7", "bc": PALETTE["BC"], "expert": PALETTE["expert"], "random": "#E69F00",
-    "zero_action": "#56B4E9", "bc_top_10": "#AAAAAA", "bc_top_20": "#888888", "bc_top_50": "#666666",
+    # CDPC's planners in CDPC's blue family: navy for CEM, pale for MPPI
+    "cdpc": PALETTE["CDPC"], "cdpc_no_pref": "#D55E00", "untrained_decoder": "#BBBBBB", "cdpc_cem": "#08306B",
+    "cdpc_mppi": "#9ECAE1", "bc": PALETTE["BC"], "expert": PALETTE["expert"], "random": "#E69F00",
+    "zero_action": "#444444", "bc_top_10": "#AAAAAA", "bc_top_20": "#888888", "bc_top_50": "#666666",
     "sac_off_tr": PALETTE["SAC-Off-TR"], "sac_off_rm": PALETTE["SAC-Off-RM"],
     # DCC's own vermillion is CDPC-without-L_pref's here: a darker shade keeps the two apart
     "dcc": "#8C3B00", "cmd": PALETTE["CMD"], "cat_tr": PALETTE["CAT-TR"], "naive_cdpc": "#882255",
@@ -256,7 +267,9 @@ METHOD_COLORS = {
 
 
 REFERENCE_STYLES = {"expert": ("#000000", "--"), "BC": (PALETTE["BC"], ":"), "chance": ("#888888", ":"),
-                    "zero action": ("#56B4E9", "-.")}
+                    "zero action": ("#444444", "-.")}
+# What a curve's shaded band is, said on every figure that draws one.
+BANDS = {"t": "band: 95% t-interval over seeds", "range": "band: the seeds' range (min to max)"}
 
 
 def mean_and_interval(values: np.ndarray) -> tuple[float, float, float]:
@@ -271,17 +284,37 @@ def mean_and_interval(values: np.ndarray) -> tuple[float, float, float]:
     return mean, mean - half, mean + half
 
 
+def curve_note(curve: pd.DataFrame, methods: list[str], band: str, episodes: int | None = None) -> str:
+    """'mean of 3 seeds (5 validation episodes each); band: ...' for the curves of `methods`."""
+    seeds = curve[curve["method"].isin(methods)]["seed"].nunique()
+    if seeds == 1:  # no band to speak of
+        return f"one seed ({episodes} validation episodes)" if episodes else "one seed"
+    each = f" ({episodes} validation episodes each)" if episodes else ""
+    return f"mean of {seeds} seeds{each}; {BANDS[band]}"
+
+
+def _titled(ax, title: str, note: str | None) -> None:
+    """The title, and under it in small grey type what the figure's averages and intervals are."""
+    ax.set_title(title, pad=16 if note else 6)
+    if note:
+        ax.text(0.5, 1.01, note, transform=ax.transAxes, ha="center", va="bottom", fontsize="small", color="#444444")
+
+
 def plot_decoder_curve(curve: pd.DataFrame, reference: dict[str, float], title: str, value: str = "return_mean",
                        ylabel: str = "average validation return", methods: list[str] | None = None,
-                       xlabel: str = "decoder training iterations", per_seed: bool = False) -> plt.Figure:
-    """Fig. 6 / 7: `value` against decoder training iterations, mean and 95% band over seeds.
+                       xlabel: str = "decoder training iterations", per_seed: bool = False,
+                       episodes: int | None = None) -> plt.Figure:
+    """Fig. 6 / 7: `value` against decoder training iterations, mean and band over seeds.
 
     curve: method, seed, iteration, `value`; reference: horizontal lines, e.g. {"expert": R}.
-    per_seed: also each seed's own curve (thin), where a band over few seeds says little.
+    per_seed: each seed's own curve too (dashed), and the seeds' range as the band, where a
+    t-interval over few, far-apart seeds would reach values no seed had. episodes: the
+    validation episodes behind each point, for the note under the title.
     """
     fig, ax = plt.subplots(figsize=(5.2, 3.4))
     methods = methods or list(dict.fromkeys(curve["method"]))
-    _draw_curves(ax, curve, reference, value, methods)
+    band = "range" if per_seed else "t"
+    _draw_curves(ax, curve, reference, value, methods, band)
     if per_seed:
         for method in methods:
             for index, (_, group) in enumerate(curve[curve["method"] == method].groupby("seed")):
@@ -289,40 +322,57 @@ def plot_decoder_curve(curve: pd.DataFrame, reference: dict[str, float], title: 
                         ls="--", label="each seed" if index == 0 else None)
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
-    ax.set_title(title)
-    ax.legend(fontsize="small")
+    _titled(ax, title, curve_note(curve, methods, band, episodes))
+    # beside the axes: a legend inside would cover a band somewhere
+    ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.02, 1.0))
     fig.tight_layout()
     return fig
 
 
 def plot_curves_by_method(curve: pd.DataFrame, reference: dict[str, float], title: str, xlabels: dict[str, str],
-                          value: str = "return_mean", ylabel: str = "average validation return") -> plt.Figure:
+                          value: str = "return_mean", ylabel: str = "average validation return",
+                          titles: dict[str, str] | None = None, episodes: int | None = None) -> plt.Figure:
     """Fig. 6 with every method: one panel per method (its own training axis), one shared y.
 
     Methods train for different budgets in different units (decoder steps, DCC steps, PPO
-    timesteps), so each gets its x axis; xlabels: method -> that axis's label, in panel order.
+    timesteps), so each gets its x axis; xlabels: method -> that axis's label, in panel order;
+    titles: method -> panel title (default: METHOD_LABELS). Two panels a row.
     """
     methods = [m for m in xlabels if m in set(curve["method"])]
-    fig, axes = plt.subplots(1, len(methods), figsize=(3.3 * len(methods) + 0.6, 3.4), sharey=True, squeeze=False)
-    for ax, method in zip(axes[0], methods):
+    columns = min(2, len(methods))
+    rows = -(-len(methods) // columns)
+    fig, axes = plt.subplots(rows, columns, figsize=(3.7 * columns + 0.5, 2.9 * rows + 1.0), sharey=True,
+                             squeeze=False)
+    for ax, method in zip(axes.flat, methods):
         _draw_curves(ax, curve, reference, value, [method])
         ax.set_xlabel(xlabels[method])
-        ax.set_title(METHOD_LABELS.get(method, method), fontsize="medium")
-    axes[0, 0].set_ylabel(ylabel)
+        ax.set_title((titles or METHOD_LABELS).get(method, method), fontsize="medium")
+    for ax in axes.flat[len(methods):]:
+        ax.set_visible(False)
+    for ax in axes[:, 0]:
+        ax.set_ylabel(ylabel)
     handles, labels = axes[0, 0].get_legend_handles_labels()
     fig.legend(handles[1:], labels[1:], fontsize="small", loc="lower center", ncol=len(reference),
-               bbox_to_anchor=(0.5, -0.02))
-    fig.suptitle(title)
-    fig.tight_layout(rect=(0, 0.08, 1, 1))
+               bbox_to_anchor=(0.5, 0.0))
+    fig.suptitle(f"{title}\n{curve_note(curve, methods, 't', episodes)}", fontsize="medium")
+    fig.tight_layout(rect=(0, 0.05, 1, 1))
     return fig
 
 
-def _draw_curves(ax, curve: pd.DataFrame, reference: dict[str, float], value: str, methods: list[str]) -> None:
-    """Mean and 95% band over seeds of each method's `value` per iteration, and reference lines."""
+def _draw_curves(ax, curve: pd.DataFrame, reference: dict[str, float], value: str, methods: list[str],
+                 band: str = "t") -> None:
+    """Mean and band (see BANDS) over seeds of each method's `value` per iteration, and reference lines."""
+    if band not in BANDS:
+        raise ValueError(f"band must be one of {', '.join(BANDS)}, got {band!r}")
     for method in methods:
         group = curve[curve["method"] == method]
-        stats_ = [(it, *mean_and_interval(g[value])) for it, g in group.groupby("iteration")]
-        iterations, mean, low, high = (np.array(x) for x in zip(*stats_))
+        rows = []
+        for iteration, g in group.groupby("iteration"):
+            mean, low, high = mean_and_interval(g[value])
+            if band == "range":
+                low, high = float(g[value].min()), float(g[value].max())
+            rows.append((iteration, mean, low, high))
+        iterations, mean, low, high = (np.array(x) for x in zip(*rows))
         color = METHOD_COLORS.get(method)
         ax.plot(iterations, mean, marker="o", ms=3, color=color, label=METHOD_LABELS.get(method, method))
         ax.fill_between(iterations, low, high, color=color, alpha=0.2, lw=0)
@@ -336,67 +386,94 @@ def plot_coordinate_errors(errors: pd.DataFrame, coordinates: list[str], title: 
     """The no-CII check: each run's error per source coordinate (grouped bars), its return in the legend.
 
     errors: run, coordinate, error (MSE / variance; 0 exact, ~1 no better than the mean).
+    Runs named like a method (DCC, CMD) get its colour; returns: each run's mapped return.
     """
     runs = list(dict.fromkeys(errors["run"]))
-    fig, ax = plt.subplots(figsize=(8.0, 3.6))
+    others = iter(["#000000", "#999999", "#E69F00", "#CC79A7", "#56B4E9", "#F0A470"])
+    colors = {run: PALETTE[run] if run in PALETTE else next(others) for run in runs}
+    fig, ax = plt.subplots(figsize=(8.0, 4.0))
     width = 0.8 / len(runs)
     x = np.arange(len(coordinates))
-    colors = plt.get_cmap("tab10").colors
     for index, run in enumerate(runs):
         values = errors[errors["run"] == run].sort_values("coordinate")["error"].to_numpy()
-        ax.bar(x + (index - (len(runs) - 1) / 2) * width, values, width, color=colors[index % len(colors)],
-               label=f"{run} (return {returns[run]:.1f})")
-    ax.axhline(1.0, color="#888888", ls=":", lw=1)
+        # a run with no error has no visible bars: the legend says so
+        exact = ", error ≈ 0 everywhere" if float(np.max(values)) < 0.01 else ""
+        ax.bar(x + (index - (len(runs) - 1) / 2) * width, values, width, color=colors[run],
+               label=f"{run} (return {returns[run]:.1f}{exact})")
+    ax.axhline(1.0, color="#888888", ls=":", lw=1, label="1: no better than the mean")
     ax.set_xticks(x, coordinates, rotation=30, ha="right")
     ax.set_ylabel("error of G (MSE / variance)")
     ax.set_title(title)
-    ax.legend(fontsize="small", ncol=2)
+    ax.legend(fontsize="small", ncol=2, loc="upper center", bbox_to_anchor=(0.5, -0.3))  # under the ticks
     fig.tight_layout()
     return fig
 
 
 def plot_method_bars(summary: pd.DataFrame, title: str, ylabel: str,
-                     reference: dict[str, float] | None = None) -> plt.Figure:
-    """One bar per method with its 95% interval. summary: method, mean, low, high."""
-    fig, ax = plt.subplots(figsize=(max(4.0, 0.9 * len(summary) + 1.5), 3.4))
+                     reference: dict[str, float] | None = None, labels: dict[str, str] | None = None,
+                     points: pd.DataFrame | None = None, note: str | None = None) -> plt.Figure:
+    """One bar per method with its 95% interval. summary: method, mean, low, high.
+
+    labels: method -> tick label (default METHOD_LABELS); points: method, value rows drawn as
+    dots on the bars (e.g. each seed's); note: what the bars and intervals are, under the title.
+    """
+    fig, ax = plt.subplots(figsize=(max(4.0, 0.9 * len(summary) + 2.5), 3.4))
     x = np.arange(len(summary))
     colors = [METHOD_COLORS.get(m, "#777777") for m in summary["method"]]
     ax.bar(x, summary["mean"], color=colors, alpha=0.85)
     ax.errorbar(x, summary["mean"], yerr=[summary["mean"] - summary["low"], summary["high"] - summary["mean"]],
                 fmt="none", ecolor="#222222", capsize=3, lw=1)
+    if points is not None:
+        for index, method in enumerate(summary["method"]):
+            values = points.loc[points["method"] == method, "value"].to_numpy()
+            offsets = np.linspace(-0.15, 0.15, len(values)) if len(values) > 1 else np.zeros(len(values))
+            ax.plot(index + offsets, values, "o", ms=3.5, color="#222222", label="each seed" if index == 0 else None)
     for name, level in (reference or {}).items():
         color, style = REFERENCE_STYLES.get(name, ("#444444", "-."))
         ax.axhline(level, color=color, ls=style, lw=1, label=name)
-    if reference:
-        ax.legend(fontsize="small")
-    ax.set_xticks(x, [METHOD_LABELS.get(m, m) for m in summary["method"]], rotation=30, ha="right")
+    if reference or points is not None:
+        ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    ax.set_xticks(x, [(labels or METHOD_LABELS).get(m, m) for m in summary["method"]], rotation=30, ha="right")
     ax.set_ylabel(ylabel)
-    ax.set_title(title)
+    _titled(ax, title, note)
     fig.tight_layout()
     return fig
 
 
 def plot_method_intervals(summary: pd.DataFrame, title: str, xlabel: str,
-                          reference: dict[str, float] | None = None) -> plt.Figure:
+                          reference: dict[str, float] | None = None, note: str | None = None,
+                          zoom: tuple[float, float] | None = None) -> plt.Figure:
     """Each method's mean (dot) and 95% interval (line), one row per method, best on top.
 
     summary: method, mean, low, high. Returns are negative on Reacher, so dots read better
-    than bars hanging from 0; `reference` adds vertical lines (e.g. the expert's level).
+    than bars hanging from 0; `reference` adds vertical lines (e.g. the expert's level);
+    note: what the intervals are, under the title. zoom: (low, high) of a second panel with
+    the same rows, for methods the full scale squeezes together (rows outside it are cut).
     """
     summary = summary.sort_values("mean")
-    fig, ax = plt.subplots(figsize=(6.0, 0.32 * len(summary) + 1.3))
+    panels = 2 if zoom else 1
+    fig, axes = plt.subplots(1, panels, figsize=(6.0 + 3.6 * (panels - 1), 0.32 * len(summary) + 1.6),
+                             sharey=True, squeeze=False, gridspec_kw={"width_ratios": [1.0, 1.1][:panels]})
     y = np.arange(len(summary))
-    for row, (method, mean, low, high) in enumerate(summary[["method", "mean", "low", "high"]].itertuples(index=False)):
-        color = METHOD_COLORS.get(method, "#777777")
-        ax.plot([low, high], [row, row], color=color, lw=2.5, solid_capstyle="butt")
-        ax.plot(mean, row, "o", color=color, ms=5)
-    for name, level in (reference or {}).items():
-        color, style = REFERENCE_STYLES.get(name, ("#444444", "-."))
-        ax.axvline(level, color=color, ls=style, lw=1, label=name)
-    if reference:
-        ax.legend(fontsize="small", loc="lower left")
-    ax.set_yticks(y, [METHOD_LABELS.get(m, m) for m in summary["method"]])
-    ax.set_xlabel(xlabel)
-    ax.set_title(title)
+    for ax in axes[0]:
+        for row, (method, mean, low, high) in enumerate(
+                summary[["method", "mean", "low", "high"]].itertuples(index=False)):
+            color = METHOD_COLORS.get(method, "#777777")
+            ax.plot([low, high], [row, row], color=color, lw=2.5, solid_capstyle="butt")
+            ax.plot(mean, row, "o", color=color, ms=5)
+        for name, level in (reference or {}).items():
+            color, style = REFERENCE_STYLES.get(name, ("#444444", "-."))
+            ax.axvline(level, color=color, ls=style, lw=1, label=name)
+        ax.set_xlabel(xlabel)
+    axes[0, 0].set_yticks(y, [METHOD_LABELS.get(m, m) for m in summary["method"]])
+    if zoom:
+        axes[0, 1].set_xlim(*zoom)
+        axes[0, 1].set_title("zoomed in", fontsize="medium")
+        axes[0, 0].set_title(title if panels == 1 else "full scale", fontsize="medium")
+        fig.suptitle(f"{title}\n{note}" if note else title, fontsize="medium")
+    else:
+        _titled(axes[0, 0], title, note)
+    if reference:  # beside the last panel, clear of every row
+        axes[0, -1].legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.02, 1.0))
     fig.tight_layout()
     return fig

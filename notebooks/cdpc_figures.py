@@ -117,20 +117,25 @@ checks, paired_checks
 # the curves run on the validation episodes: so do their reference levels
 references = {name: float(np.mean([per_seed[s]["evaluate"]["validation_references"][key] for s in seeds]))
               for name, key in (("expert", "expert"), ("BC", "bc"))}
-fig6 = plots.plot_decoder_curve(curve, references, methods=["cdpc"], title=f"{task}: decoder performance")
+validation_episodes = per_seed[seeds[0]]["evaluate"]["validation_episodes"]
+episodes = per_seed[seeds[0]]["evaluate"]["episodes"]
+fig6 = plots.plot_decoder_curve(curve, references, methods=["cdpc"], title=f"{task}: decoder performance",
+                                episodes=validation_episodes)
 files.figures.mkdir(parents=True, exist_ok=True)
 plots.save(fig6, files.figures / "fig6_decoder_performance")
 
 # %% [markdown]
 # Every method with a state decoder, each in the same planner (the BC proposal and target
 # dynamics are CDPC's; only the decoder changes), along its own training: CDPC's decoder
-# steps, DCC's and CMD's map-training steps, CAT-TR's PPO timesteps.
+# steps, DCC's and CMD's map-training steps, CAT-TR's PPO timesteps. DCC's curve is flat in
+# stretches: its schedule alternates phases, and while it trains the action maps its state
+# map (the decoder scored here) is frozen.
 
 # %%
 DECODER_AXES = {"cdpc": "decoder training iterations", "mpc_dcc": "DCC training steps",
                 "mpc_cmd": "CMD training steps", "mpc_cat_tr": "CAT-TR PPO timesteps"}
 fig6_all = plots.plot_curves_by_method(curves, references, f"{task}: decoder performance of every method",
-                                       DECODER_AXES)
+                                       DECODER_AXES, episodes=validation_episodes)
 plots.save(fig6_all, files.figures / "fig6_decoder_performance_all")
 
 # %% [markdown]
@@ -138,22 +143,28 @@ plots.save(fig6_all, files.figures / "fig6_decoder_performance_all")
 
 # %%
 fig7 = plots.plot_decoder_curve(curve, references, methods=["cdpc", "cdpc_no_pref"],
-                                title=f"{task}: ablation of L_pref")
+                                title=f"{task}: ablation of L_pref", episodes=validation_episodes)
 plots.save(fig7, files.figures / "fig7_without_preferences")
 
 # %% [markdown]
 # ## Fig. 8: preference accuracy of the decoders (held-out pairs)
 
 # %%
-fig8 = plots.plot_method_bars(accuracy_summary, f"{task}: preference accuracy", "held-out preference accuracy",
-                              reference={"chance": 0.5})
+fig8 = plots.plot_method_bars(accuracy_summary, f"{task}: preference accuracy of each decoder",
+                              "held-out preference accuracy", reference={"chance": 0.5},
+                              labels=plots.DECODER_LABELS,
+                              points=accuracy.rename(columns={"preference_accuracy": "value"}),
+                              note=f"mean of {len(seeds)} seeds, 95% t-interval over seeds")
 plots.save(fig8, files.figures / "fig8_preference_accuracy")
 fig8b = plots.plot_decoder_curve(curve, {"chance": 0.5}, value="preference_accuracy",
                                  ylabel="held-out preference accuracy", methods=["cdpc", "cdpc_no_pref"],
                                  title=f"{task}: preference accuracy during training")
 plots.save(fig8b, files.figures / "fig8_preference_accuracy_curve")
+DECODER_PANELS = {"cdpc": "CDPC's decoder", "mpc_dcc": "DCC's state map", "mpc_cmd": "CMD's state map",
+                  "mpc_cat_tr": "CAT-TR's state encoder (true reward)"}
 fig8c = plots.plot_curves_by_method(curves, {"chance": 0.5}, f"{task}: preference accuracy along training",
-                                    DECODER_AXES, value="preference_accuracy", ylabel="held-out preference accuracy")
+                                    DECODER_AXES, value="preference_accuracy", ylabel="held-out preference accuracy",
+                                    titles=DECODER_PANELS)
 plots.save(fig8c, files.figures / "fig8_preference_accuracy_all")
 
 # %% [markdown]
@@ -161,29 +172,36 @@ plots.save(fig8c, files.figures / "fig8_preference_accuracy_all")
 #
 # Its return along the action encoder's training (validation episodes; iteration 0 is the
 # untrained encoder), with the expert's and BC's levels on the same episodes; the seeds'
-# own curves dashed (a t-band over three seeds this far apart says little).
+# own curves dashed, and the band is their range (a t-band over three seeds this far apart
+# would reach returns above 0, which Reacher cannot give).
 
 # %%
 if "naive" in stages:
     fig12 = plots.plot_decoder_curve(curves, references, methods=["naive_cdpc"],
                                      title=f"{task}: naive CDPC (App. B)",
-                                     xlabel="action-encoder training iterations", per_seed=True)
+                                     xlabel="action-encoder training iterations", per_seed=True,
+                                     episodes=validation_episodes)
     plots.save(fig12, files.figures / "fig12_naive_cdpc")
 
 # %% [markdown]
 # ## The planners compared, and every method's final return
 
 # %%
+final_note = f"mean of {len(seeds)} seeds × {episodes} evaluation episodes; 95% stratified-bootstrap interval"
 planners = [m for m in ("cdpc", "cdpc_cem", "cdpc_mppi") if m in matrices]
 fig_planners = plots.plot_method_intervals(summary[summary["method"].isin(planners)], f"{task}: planners",
-                                           "final true target return",
+                                           "final true target return", note=final_note,
                                            reference={"BC": by_method.loc["bc", "mean"], "expert": expert_return})
 plots.save(fig_planners, files.figures / "planners")
-# uniform random actions (about −60 on Reacher, mostly control cost) would squash the scale
+# uniform random actions (about −60 on Reacher, mostly control cost) would squash the scale;
+# the zoomed panel spreads out the methods above the zero action
 others = summary[summary["method"] != "random"]
+close = others[others["mean"] > zero_return]
+pad = 0.04 * (close["high"].max() - close["low"].min())
 fig_all = plots.plot_method_intervals(
     others, f"{task}: final return of every method (uniform random: {random_return:.1f})",
-    "final true target return (mean, 95% interval)", reference={"expert": expert_return, "zero action": zero_return})
+    "final true target return", note=final_note, reference={"expert": expert_return, "zero action": zero_return},
+    zoom=(close["low"].min() - pad, close["high"].max() + pad))
 plots.save(fig_all, files.figures / "final_returns")
 
 # %%

@@ -124,8 +124,10 @@ errors = pd.DataFrame([{"run": name, "coordinate": i, "error": e} for name, r in
                        for i, e in enumerate(r["per_coordinate_error"])])
 COORDINATES = ["cos q1", "cos q2", "sin q1", "sin q2", "target x", "target y", "dq1", "dq2", "tip-target x",
                "tip-target y"]
-fig = plots.plot_coordinate_errors(errors, COORDINATES, f"{SOURCE} with permuted coordinates: error of G "
-                                   f"(expert {permuted.expert_return:.1f})", {n: r["mapped_return"] for n, r in runs.items()})
+fig = plots.plot_coordinate_errors(errors, COORDINATES, f"{SOURCE} with permuted coordinates: error of G per "
+                                   f"coordinate, up to Reacher's symmetries\n(seed {check.seed}; returns of π_src "
+                                   f"through each run's maps; expert {permuted.expert_return:.1f})",
+                                   {n: r["mapped_return"] for n, r in runs.items()})
 plots.save(fig, figures / "coordinate_errors")
 
 # %%

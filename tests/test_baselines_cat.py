@@ -178,6 +178,28 @@ def test_deterministic_for_a_seed(source_expert, tmp_path):
     assert any(not torch.equal(v, state(c.model.policy)[k]) for k, v in state(a.model.policy).items())
 
 
+def test_training_never_resets_to_an_evaluation_initial_state(source_expert, tmp_path, monkeypatch):
+    import gymnasium as gym
+
+    import cdpc.baselines.cat as cat
+    from cdpc.evaluate import EVALUATION_SEED, VALIDATION_SEED
+
+    seeds = []
+
+    class RecordResets(gym.Wrapper):
+        def reset(self, *, seed=None, options=None):
+            seeds.append(seed)
+            return self.env.reset(seed=seed, options=options)
+
+    monkeypatch.setattr(cat, "make_env", lambda env_id, **kwargs: RecordResets(make_env(env_id, **kwargs)))
+    run(source_expert, tmp_path, seed=1, timesteps=192)  # 10 episodes of 20 steps, resumed once below
+    run(source_expert, tmp_path, seed=1, timesteps=256)
+    given = [s for s in seeds if s is not None]
+    assert cat.training_reset_seed(1) in given
+    protocol = [*range(EVALUATION_SEED, EVALUATION_SEED + 10_000), *range(VALIDATION_SEED, VALIDATION_SEED + 10_000)]
+    assert not set(given) & set(protocol), sorted(set(given) & set(protocol))
+
+
 def test_other_settings_in_the_same_folder_raise(source_expert, tmp_path):
     run(source_expert, tmp_path)
     before = sorted(p.name for p in (tmp_path / "checkpoints").iterdir())

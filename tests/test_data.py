@@ -331,28 +331,54 @@ def _trained_weights(view, labels, folder) -> list[bytes]:
 
 
 # Code that may read true target rewards (DESIGN.md §4: the teacher, the *-TR baselines,
-# evaluation) and the one module that opens Minari files. Extend these sets deliberately.
+# evaluation), and each way to read them. Extend these deliberately.
+TRUE_REWARD_ACCESSORS = ("read_true_rewards", "true_returns", "read_behaviour", "true_reward_transitions")
 MAY_READ_TRUE_REWARDS = ("cdpc/data/__init__.py", "cdpc/data/firewall.py", "cdpc/data/preferences.py",
-                         "cdpc/evaluate.py", "cdpc/baselines/sac_off_tr.py",
-                         "notebooks/target_data.py")  # the teacher's stage
+                         "cdpc/evaluate.py", "cdpc/baselines/__init__.py", "cdpc/baselines/sac_off_tr.py",
+                         "notebooks/target_data.py",  # the teacher's stage
+                         "notebooks/baselines.py")  # SAC-Off-TR, trained on the true reward by design
+# The raw reader of any stored field (rewards and behaviour included), and the file libraries.
+MAY_READ_RAW_FIELDS = ("cdpc/data/",)
 MAY_OPEN_DATASET_FILES = ("cdpc/data/store.py",)
+
+
+def firewall_offenders(sources: dict[str, str]) -> list[str]:
+    """What breaks the firewall in `sources` (project-relative path -> text)."""
+    offenders = []
+    for path, text in sorted(sources.items()):
+        named = [name for name in TRUE_REWARD_ACCESSORS if name in text]
+        if named and not path.startswith(MAY_READ_TRUE_REWARDS):
+            offenders.append(f"{path} reads true rewards ({', '.join(named)})")
+        if "read_episode_fields" in text and not path.startswith(MAY_READ_RAW_FIELDS):
+            offenders.append(f"{path} reads stored fields directly (read_episode_fields)")
+        if any(f"import {lib}" in text or f"from {lib}" in text for lib in ("minari", "h5py")) \
+                and not path.startswith(MAY_OPEN_DATASET_FILES):
+            offenders.append(f"{path} opens dataset files directly")
+    return offenders
 
 
 def test_only_privileged_code_names_the_true_reward_accessors():
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[1]
-    offenders = []
-    for file in sorted([*(root / "cdpc").rglob("*.py"), *(root / "notebooks").glob("*.py")]):
-        relative = file.relative_to(root).as_posix()
-        text = file.read_text()
-        if any(name in text for name in ("read_true_rewards", "true_returns", "read_behaviour")) \
-                and not relative.startswith(MAY_READ_TRUE_REWARDS):
-            offenders.append(f"{relative} reads true rewards")
-        if any(f"import {lib}" in text or f"from {lib}" in text for lib in ("minari", "h5py")) \
-                and not relative.startswith(MAY_OPEN_DATASET_FILES) and "robosuite" not in relative:
-            offenders.append(f"{relative} opens dataset files directly")
+    files = [*(root / "cdpc").rglob("*.py"), *(root / "notebooks").glob("*.py"), *(root / "scripts").glob("*.py"),
+             *(root / "benchmarks").glob("*.py")]
+    sources = {file.relative_to(root).as_posix(): file.read_text() for file in files}
+    assert "notebooks/target_models.py" in sources and "scripts/sweep_planner_noise.py" in sources
+    offenders = firewall_offenders(sources)
     assert not offenders, "reward firewall: " + "; ".join(offenders)
+
+
+@pytest.mark.parametrize("path, leak", [
+    ("notebooks/target_models.py", "ranking = true_reward_transitions(files.target_dataset)"),
+    ("notebooks/decoder.py", "returns = data.true_returns(files.target_dataset)"),
+    ("cdpc/decoder_training.py", "from cdpc.data.store import read_episode_fields"),
+    ("scripts/sweep_planner_noise.py", "import h5py"),
+    ("cdpc/baselines/naive.py", "from minari import load_dataset"),
+])
+def test_the_firewall_scan_catches_a_planted_leak(path, leak):
+    assert firewall_offenders({path: f"import numpy as np\n{leak}\n"})
+    assert not firewall_offenders({path: "import numpy as np\n"})
 
 
 # ------------------------------------------------------------------ the teacher

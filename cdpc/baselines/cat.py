@@ -94,6 +94,10 @@ RESUME_FILE = "resume.json"
 LOG_COLUMNS = ("timesteps", "return_mean", "episodes", "window_return_mean", "wall_seconds")
 # the random-action rollout for G's input statistics is reset with seeds away from PPO's
 NORMALIZER_SEED_OFFSET = 2_000_029
+# PPO's training episodes are reset from seed + this: SB3 would reset the first one with the
+# seed itself, i.e. with an evaluation episode's initial state (`cdpc.evaluate.EVALUATION_SEED`
+# + i); this keeps training away from the evaluation's and the validation's reset seeds.
+TRAINING_RESET_SEED_OFFSET = 1_000_003
 
 _ACTIVATIONS = {"ReLU": nn.ReLU, "Tanh": nn.Tanh, "ELU": nn.ELU, "LeakyReLU": nn.LeakyReLU, "GELU": nn.GELU,
                 "SiLU": nn.SiLU}
@@ -518,6 +522,11 @@ def _normalizer_stats(target_id: str, steps: int, seed: int, env_kwargs: dict) -
     return {"mean": normalizer.mean.tolist(), "std": normalizer.std.tolist()}
 
 
+def training_reset_seed(seed: int) -> int:
+    """The reset seed of PPO's first training episode (the later ones follow from its generator)."""
+    return int(seed) + TRAINING_RESET_SEED_OFFSET
+
+
 def _tensors_sha256(tensors: dict[str, torch.Tensor]) -> str:
     digest = hashlib.sha256()
     for key in sorted(tensors):
@@ -535,8 +544,8 @@ def train_cat(target_id: str, source_expert_path: str | Path, settings: CATSetti
               source_states: np.ndarray | None = None, device: str = "cpu", threads: int = 1) -> CATResult:
     """Train CAT-TR in `target_id` guided by the SAC expert at `source_expert_path`; resumable.
 
-    seed: PPO's seed (networks, action noise, minibatches, env resets) and the normaliser
-    rollout's. max_episode_steps > 0 caps target episodes (smoke scale). source_states:
+    seed: PPO's seed (networks, action noise, minibatches) and the normaliser rollout's; the
+    training episodes are reset from `training_reset_seed(seed)`, away from the evaluation's. max_episode_steps > 0 caps target episodes (smoke scale). source_states:
     source observations [..., d_src] for G's output statistics (optional). device: "cpu"
     by default (PPO with small MLPs is faster there); threads: torch intra-op threads.
     A rerun on a finished out_dir returns the finished result without training.
@@ -568,7 +577,7 @@ def train_cat(target_id: str, source_expert_path: str | Path, settings: CATSetti
         source_stats = {"mean": normalizer.mean.tolist(), "std": normalizer.std.tolist()}
 
     # what a checkpoint must share with this call to be continued (timesteps may grow: a run can be extended)
-    identity = {"target_id": target_id, "seed": int(seed),
+    identity = {"target_id": target_id, "seed": int(seed), "training_reset_seed": training_reset_seed(seed),
                 "settings": {k: v for k, v in settings.to_dict().items() if k != "timesteps"},
                 "max_episode_steps": int(max_episode_steps), "source_actor": actor_config,
                 "source_actor_sha256": _tensors_sha256(actor_state),
@@ -599,6 +608,7 @@ def train_cat(target_id: str, source_expert_path: str | Path, settings: CATSetti
                                    "value_hidden": list(settings.value_hidden), "target_stats": target_stats,
                                    "source_stats": source_stats, "log_std_init": float(settings.log_std_init)})
                 model.policy.source_actor.load_state_dict(actor_state)
+                venv.seed(training_reset_seed(seed))  # replaces the reset PPO queued with `seed`
                 resumed_from, rows, earlier_seconds = 0, [], 0.0
             else:
                 model = _load_resume(resume_dir, state, venv, device)
@@ -682,13 +692,14 @@ def _load_resume(resume_dir: Path, state: dict, venv: DummyVecEnv, device: str) 
     except Exception as err:
         raise RuntimeError(f"corrupt CAT checkpoint model {path}: {err!r}; delete {resume_dir} to start over") from err
     extra = state["extra"]
-    if model._last_obs is None:  # a checkpoint before the first rollout: PPO.load re-queued the seeded reset
-        pass
+    first_reset_seed = int(state["identity"]["training_reset_seed"])
+    if model._last_obs is None:  # a checkpoint before the first rollout: PPO.load queued a reset with `seed`
+        venv.seed(first_reset_seed)
     elif extra["env"] is None:
         warnings.warn(f"the env of {resume_dir} has no capturable state: the resumed run starts a new episode "
                       "(reproducible, but not identical to an uninterrupted run)", stacklevel=3)
         model._last_obs = None
-        venv.seed(int(state["identity"]["seed"]) + int(state["timesteps"]))
+        venv.seed(first_reset_seed + int(state["timesteps"]))
     else:
         venv._reset_seeds()  # PPO.load queued a seeded reset; the episode continues instead
         _set_env_state(venv, extra["env"])
