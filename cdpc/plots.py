@@ -450,6 +450,8 @@ def plot_method_intervals(summary: pd.DataFrame, title: str, xlabel: str,
     note: what the intervals are, under the title. zoom: (low, high) of a second panel with
     the same rows, for methods the full scale squeezes together (rows outside it are cut).
     """
+    if zoom is not None and not (np.all(np.isfinite(zoom)) and zoom[0] < zoom[1]):
+        raise ValueError(f"zoom must be finite (low, high) with low < high, got {zoom}")
     summary = summary.sort_values("mean")
     panels = 2 if zoom else 1
     fig, axes = plt.subplots(1, panels, figsize=(6.0 + 3.6 * (panels - 1), 0.32 * len(summary) + 1.6),

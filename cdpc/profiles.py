@@ -2,22 +2,27 @@
 
     cdpc-profile smoke            # = dvc exp run -S gridworld.n_inits=20 -S ...
     cdpc-profile paper --dry-run  # print the command only
+    cdpc-profile paper --tasks reacher-3joints --seeds 0   # part of a profile
 
 A profile (profiles/<name>.yaml) overrides part of params.yaml. The merged params are
 validated first; then every value it changes goes to `dvc exp run` as a `-S key=value`,
 so DVC records the experiment (`dvc exp show`) and params.yaml holds the profile's
 values afterwards (`git checkout params.yaml` returns to the default profile).
+--tasks / --seeds run the profile for those tasks (and only their envs' experts) and seeds:
+the paper profile one task at a time, on the hardware at hand.
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import shlex
 import subprocess
 import sys
 from pathlib import Path
 
 from cdpc import config
+from cdpc.envs.pairs import PAIR_ENV_IDS, env_key
 from cdpc.paths import project_root
 
 
@@ -57,10 +62,28 @@ def overrides(base: dict, merged: dict) -> list[str]:
     return out
 
 
-def dvc_command(root: Path, profile: str, extra: list[str] | None = None) -> list[str]:
-    config.load(root / "params.yaml", profile=profile)  # validate before running anything
+def restrict(raw: dict, tasks: list[str] | None = None, seeds: list[int] | None = None) -> dict:
+    """Params `raw` cut to `tasks` (study.tasks, and the experts of their envs alone) and `seeds`."""
+    out = copy.deepcopy(raw)
+    if tasks:
+        unknown = [task for task in tasks if task not in PAIR_ENV_IDS]
+        if unknown:
+            raise config.ParamsError(f"--tasks: unknown task {', '.join(map(repr, unknown))}; "
+                                     f"allowed: {', '.join(PAIR_ENV_IDS)}")
+        out["study"]["tasks"] = list(dict.fromkeys(tasks))
+        needed = {env_key(env_id) for task in tasks for env_id in PAIR_ENV_IDS[task]}
+        for steps in ("source_steps", "target_steps"):
+            out["experts"][steps] = {env: n for env, n in out["experts"][steps].items() if env in needed}
+    if seeds:
+        out["study"]["seeds"] = list(seeds)
+    return out
+
+
+def dvc_command(root: Path, profile: str, extra: list[str] | None = None, tasks: list[str] | None = None,
+                seeds: list[int] | None = None) -> list[str]:
     base = config.load_raw(root / "params.yaml")
-    merged = config.load_raw(root / "params.yaml", profile=profile)
+    merged = restrict(config.load_raw(root / "params.yaml", profile=profile), tasks, seeds)
+    config.parse(merged, source=f"params.yaml + profiles/{profile}.yaml")  # validate before running anything
     command = [sys.executable, "-m", "dvc", "exp", "run"]  # the dvc of this environment
     for override in overrides(base, merged):
         command += ["-S", override]
@@ -71,10 +94,12 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="cdpc-profile", description=__doc__.split("\n")[0])
     parser.add_argument("profile", help="a file name in profiles/ without .yaml")
     parser.add_argument("--dry-run", action="store_true", help="print the dvc command, run nothing")
+    parser.add_argument("--tasks", nargs="+", metavar="TASK", help="only these tasks (and their envs' experts)")
+    parser.add_argument("--seeds", nargs="+", type=int, metavar="SEED", help="only these learning seeds")
     args, extra = parser.parse_known_args(argv)
     root = project_root()
     try:
-        command = dvc_command(root, args.profile, extra)
+        command = dvc_command(root, args.profile, extra, args.tasks, args.seeds)
     except config.ParamsError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

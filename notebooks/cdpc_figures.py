@@ -197,11 +197,14 @@ plots.save(fig_planners, files.figures / "planners")
 # the zoomed panel spreads out the methods above the zero action
 others = summary[summary["method"] != "random"]
 close = others[others["mean"] > zero_return]
-pad = 0.04 * (close["high"].max() - close["low"].min())
+zoom = None  # no zoom where fewer than two methods beat the zero action (e.g. at smoke scale)
+if len(close) >= 2:
+    pad = 0.04 * (close["high"].max() - close["low"].min())
+    zoom = (close["low"].min() - pad, close["high"].max() + pad)
 fig_all = plots.plot_method_intervals(
     others, f"{task}: final return of every method (uniform random: {random_return:.1f})",
     "final true target return", note=final_note, reference={"expert": expert_return, "zero action": zero_return},
-    zoom=(close["low"].min() - pad, close["high"].max() + pad))
+    zoom=zoom)
 plots.save(fig_all, files.figures / "final_returns")
 
 # %%

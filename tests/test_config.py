@@ -183,6 +183,30 @@ def test_profile_command_passes_every_override_to_dvc():
     assert "~experts.target_steps.Reacher-4joints-v0" in overrides  # a profile chooses its envs
 
 
+def test_a_profile_for_some_tasks_and_seeds_trains_only_their_experts():
+    from cdpc import profiles
+
+    paper = config.load_raw(ROOT / "params.yaml", "paper")
+    cut = profiles.restrict(paper, ["reacher-3joints", "halfcheetah-3legs"], [0, 1])
+    assert cut["study"] == {**paper["study"], "tasks": ["reacher-3joints", "halfcheetah-3legs"], "seeds": [0, 1]}
+    assert cut["experts"]["source_steps"] == {"Reacher-obsreward-v0": 200000, "HalfCheetah-obsreward-v0": 1000000}
+    assert cut["experts"]["target_steps"] == {"Reacher-3joints-v0": 200000, "HalfCheetah-3legs-v0": 1000000}
+    assert paper["study"]["seeds"] == [0, 1, 2, 3, 4]  # the profile itself is left as it was
+    config.parse(cut)
+    command = profiles.dvc_command(ROOT, "paper", tasks=["reacher-3joints"], seeds=[0])
+    overrides = [command[i + 1] for i, arg in enumerate(command) if arg == "-S"]
+    assert "study.seeds=[0]" in overrides and "data.transitions=500000" in overrides
+    assert "~experts.target_steps.Reacher-4joints-v0" in overrides
+    assert not any("HalfCheetah" in o or "IIWA" in o for o in overrides)
+
+
+def test_a_profile_for_an_unknown_task_names_the_allowed_ones():
+    from cdpc import profiles
+
+    with pytest.raises(config.ParamsError, match="--tasks: unknown task 'reacher-9joints'; allowed: reacher-3joints"):
+        profiles.dvc_command(ROOT, "paper", tasks=["reacher-9joints"])
+
+
 def test_profile_overrides_reproduce_the_merged_params():
     """Applying the -S overrides to params.yaml gives exactly what config.load(profile) sees."""
     from hydra.core.override_parser.overrides_parser import OverridesParser

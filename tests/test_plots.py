@@ -92,6 +92,13 @@ def test_the_zoomed_panel_shows_the_same_rows_in_a_narrower_range():
     assert zoomed.get_legend().get_window_extent().x0 >= zoomed.get_window_extent().x1  # beside, not on, the rows
 
 
+@pytest.mark.parametrize("zoom", [(float("nan"), -7.0), (-7.0, -9.0)])
+def test_a_zoom_that_is_no_range_is_refused(zoom):
+    summary = pd.DataFrame({"method": ["cdpc"], "mean": [-8.0], "low": [-8.2], "high": [-7.8]})
+    with pytest.raises(ValueError, match="zoom must be finite"):
+        plots.plot_method_intervals(summary, "returns", "return", zoom=zoom)
+
+
 def test_coordinate_error_runs_named_like_methods_get_their_colours():
     errors = pd.DataFrame([{"run": run, "coordinate": c, "error": e}
                            for run, scale in (("DCC", 1.0), ("CMD", 0.5), ("truth", 0.0)) for c, e in
