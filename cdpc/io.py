@@ -6,6 +6,7 @@ a reader sees the old file or the new one, never a torn one.
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import tempfile
@@ -30,6 +31,22 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
         os.replace(tmp_path, target)
     finally:
         tmp_path.unlink(missing_ok=True)
+
+
+def write_torch(path: str | os.PathLike, obj: Any) -> None:
+    """`torch.save(obj)` to `path` atomically, the same bytes for the same `obj`.
+
+    torch.save names the records inside its zip after the file it writes to, here a
+    temporary file with a random name: every save of the same tensors would be another
+    file (and another DVC hash, rerunning every stage downstream). Saved to memory, the
+    records are always named "archive".
+    """
+    import torch
+
+    buffer = io.BytesIO()
+    torch.save(obj, buffer)
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(buffer.getvalue())
 
 
 def write_text(path: str | os.PathLike, text: str) -> None:

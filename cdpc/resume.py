@@ -17,7 +17,7 @@ from typing import Callable
 import pandas as pd
 import torch
 
-from cdpc.io import atomic_path
+from cdpc.io import atomic_path, write_torch
 
 STATE_FILE = "training_state.pt"
 LOG_FILE = "training_log.csv"
@@ -68,11 +68,10 @@ def restore(state: dict, modules: dict, optimizers: dict, generator: torch.Gener
 def write_state(out_dir: str | Path, run_id: dict, *, modules: dict, optimizers: dict, generator: torch.Generator,
                 log: list[dict], step: int) -> None:
     """Save the loop's state after `step` steps (atomically: a kill leaves the previous one)."""
-    with atomic_path(Path(out_dir) / STATE_FILE) as tmp:
-        torch.save({"format": STATE_FORMAT, "run_id": _plain(run_id), "modules": {k: m.state_dict() for k, m in modules.items()},
-                    "optimizers": {k: o.state_dict() for k, o in optimizers.items()},
-                    "generator": generator.get_state(), "torch_rng": torch.get_rng_state(),
-                    "log": log, "step": step}, tmp)
+    write_torch(Path(out_dir) / STATE_FILE,
+                {"format": STATE_FORMAT, "run_id": _plain(run_id), "modules": {k: m.state_dict() for k, m in modules.items()},
+                 "optimizers": {k: o.state_dict() for k, o in optimizers.items()},
+                 "generator": generator.get_state(), "torch_rng": torch.get_rng_state(), "log": log, "step": step})
 
 
 def write_log(path: str | Path, rows: list[dict], columns: tuple[str, ...]) -> pd.DataFrame:

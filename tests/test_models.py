@@ -139,6 +139,24 @@ def test_save_load_round_trip_identical_outputs(tmp_path):
     assert not list(tmp_path.glob(".*"))  # no temporary files left behind
 
 
+def test_the_same_weights_save_to_the_same_bytes(tmp_path):
+    """Byte-stable checkpoints: a deterministic rerun of a stage keeps its outputs' DVC hashes."""
+    from cdpc.resume import write_state
+
+    torch.manual_seed(0)
+    model = EnsembleDynamics(5, 3, members=2, hidden=8, layers=2)
+    model.save(tmp_path / "a.pt")
+    model.save(tmp_path / "b.pt")
+    assert (tmp_path / "a.pt").read_bytes() == (tmp_path / "b.pt").read_bytes()
+    states = []
+    for run in ("first", "second"):
+        optimizer = torch.optim.Adam(model.parameters())
+        write_state(tmp_path / run, {"seed": 0}, modules={"dynamics": model}, optimizers={"optimizer": optimizer},
+                    generator=torch.Generator().manual_seed(0), log=[], step=0)
+        states.append(next((tmp_path / run).iterdir()).read_bytes())
+    assert states[0] == states[1]
+
+
 def test_load_rejects_wrong_class_and_corrupt_file(tmp_path):
     StateEncoder(2, 3).save(tmp_path / "encoder.pt")
     with pytest.raises(ValueError, match="holds a StateEncoder, expected a StateDecoder"):

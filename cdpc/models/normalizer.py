@@ -15,7 +15,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from cdpc.io import atomic_path
+from cdpc.io import write_torch
 
 CHECKPOINT_FORMAT = "cdpc-model-v1"
 
@@ -111,8 +111,7 @@ class Checkpointed(nn.Module):
             "config": self.config(),
             "state_dict": {k: v.detach().cpu() for k, v in self.state_dict().items()},
         }
-        with atomic_path(path) as tmp:
-            torch.save(payload, tmp)
+        write_torch(path, payload)
 
     @classmethod
     def load(cls, path: str | os.PathLike, device: str | torch.device = "cpu"):
