@@ -251,8 +251,7 @@ METHOD_LABELS = {
 # A decoder's own name, where the quantity is the decoder's (preference accuracy), not a policy's.
 DECODER_LABELS = {
     "cdpc": "CDPC", "cdpc_no_pref": "CDPC w/o L_pref", "untrained_decoder": "untrained decoder", "dcc": "DCC",
-    "cmd": "CMD", "cat_tr": "CAT-TR (true reward)", "mpc_dcc": "DCC", "mpc_cmd": "CMD",
-    "mpc_cat_tr": "CAT-TR (true reward)",
+    "cmd": "CMD", "cat_tr": "CAT-TR (true reward)",
 }
 METHOD_COLORS = {
     # CDPC's planners in CDPC's blue family: navy for CEM, pale for MPPI
@@ -471,7 +470,7 @@ def plot_method_intervals(summary: pd.DataFrame, title: str, xlabel: str,
     if zoom:
         axes[0, 1].set_xlim(*zoom)
         axes[0, 1].set_title("zoomed in", fontsize="medium")
-        axes[0, 0].set_title(title if panels == 1 else "full scale", fontsize="medium")
+        axes[0, 0].set_title("full scale", fontsize="medium")
         fig.suptitle(f"{title}\n{note}" if note else title, fontsize="medium")
     else:
         _titled(axes[0, 0], title, note)

@@ -545,8 +545,9 @@ def train_cat(target_id: str, source_expert_path: str | Path, settings: CATSetti
     """Train CAT-TR in `target_id` guided by the SAC expert at `source_expert_path`; resumable.
 
     seed: PPO's seed (networks, action noise, minibatches) and the normaliser rollout's; the
-    training episodes are reset from `training_reset_seed(seed)`, away from the evaluation's. max_episode_steps > 0 caps target episodes (smoke scale). source_states:
-    source observations [..., d_src] for G's output statistics (optional). device: "cpu"
+    training episodes are reset from `training_reset_seed(seed)`, away from the evaluation's.
+    max_episode_steps > 0 caps target episodes (smoke scale). source_states: source
+    observations [..., d_src] for G's output statistics (optional). device: "cpu"
     by default (PPO with small MLPs is faster there); threads: torch intra-op threads.
     A rerun on a finished out_dir returns the finished result without training.
     """
