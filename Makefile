@@ -27,7 +27,10 @@ $(STAMP): pyproject.toml requirements.lock scripts/install_system_deps.sh script
 setup: $(STAMP)
 
 ## The main job: the whole pipeline on the profile in params.yaml (default: laptop scale).
+## params.yaml is checked first: a bad value stops here in one line, before DVC (which
+## would fail unclearly on some, e.g. a string for a list) removes any stage's outputs.
 repro: $(STAMP)
+	$(BIN)/python -m cdpc.config check
 	$(BIN)/dvc repro
 
 ## The test suite (smoke profile; both cores, pytest-xdist; under 10 minutes on 2 cores).

@@ -1,8 +1,8 @@
 # The study's pipeline. Each stage runs `python -m cdpc.stage NAME [ITEM]`, which validates
 # params.yaml, then executes the stage's notebook (the notebooks/*.py among its deps) with
 # `papermill -k cdpc`.
-# persist: outputs are replaced only when a run succeeds (DVC would otherwise delete them
-# before the command starts, even if it then fails on a bad parameter).
+# Every output is `persist`: DVC never deletes it before the command starts, and the stage
+# runner (cdpc/stage.py) backs it up, validates the params, and puts it back unless the run succeeds.
 stages:
   gridworld:
     cmd: python -m cdpc.stage gridworld
@@ -47,10 +47,12 @@ stages:
       outs:
         - data/experts/${key}:       # persist: a killed run resumes from its checkpoint
             persist: true
-        - data/notebooks/expert_source/${key}.ipynb
+        - data/notebooks/expert_source/${key}.ipynb:
+            persist: true
       metrics:
         - metrics/experts/${key}.json:
             cache: false
+            persist: true
       plots:
         - metrics/experts/${key}_curve.csv:
             cache: false
@@ -59,6 +61,7 @@ stages:
             title: "${key}: SAC expert learning curve"
             x_label: environment steps
             y_label: evaluation return (deterministic)
+            persist: true
 
   expert_target:      # SAC expert per target env: the D_tar expert, the performance reference
     foreach: ${experts.target_steps}
@@ -78,10 +81,12 @@ stages:
       outs:
         - data/experts/${key}:       # persist: a killed run resumes from its checkpoint
             persist: true
-        - data/notebooks/expert_target/${key}.ipynb
+        - data/notebooks/expert_target/${key}.ipynb:
+            persist: true
       metrics:
         - metrics/experts/${key}.json:
             cache: false
+            persist: true
       plots:
         - metrics/experts/${key}_curve.csv:
             cache: false
@@ -90,6 +95,7 @@ stages:
             title: "${key}: SAC expert learning curve"
             x_label: environment steps
             y_label: evaluation return (deterministic)
+            persist: true
 
   data_target:        # D_tar and its preference labels, per target env
     foreach: ${experts.target_steps}
@@ -106,11 +112,14 @@ stages:
         - data.max_episode_steps
         - preferences
       outs:
-        - data/target/${key}
-        - data/notebooks/data_target/${key}.ipynb
+        - data/target/${key}:
+            persist: true
+        - data/notebooks/data_target/${key}.ipynb:
+            persist: true
       metrics:
         - metrics/data/${key}.json:
             cache: false
+            persist: true
 
   data_source:        # source-domain rollouts with rewards, per source env
     foreach: ${experts.source_steps}
@@ -126,14 +135,17 @@ stages:
         - data.source_expert_ratio
         - data.max_episode_steps
       outs:
-        - data/source/${key}
-        - data/notebooks/data_source/${key}.ipynb
+        - data/source/${key}:
+            persist: true
+        - data/notebooks/data_source/${key}.ipynb:
+            persist: true
       metrics:
         - metrics/data/${key}.json:
             cache: false
 
   # ---- CDPC (issue 5): per task and learning seed. The stages below depend on the whole
   # data/target, data/source and data/experts folders: DVC cannot map a task to its env keys.
+            persist: true
   models:             # target dynamics, BC policy, learned source dynamics
     matrix:
       task: ${study.tasks}
@@ -149,11 +161,14 @@ stages:
       - target_models
       - decoder.dcc_form
     outs:
-      - data/cdpc/${item.task}/seed${item.seed}/models
-      - data/notebooks/models/${item.task}/${item.seed}.ipynb
+      - data/cdpc/${item.task}/seed${item.seed}/models:
+          persist: true
+      - data/notebooks/models/${item.task}/${item.seed}.ipynb:
+          persist: true
     metrics:
       - metrics/cdpc/${item.task}/seed${item.seed}/models.json:
           cache: false
+          persist: true
 
   decoder:            # the state decoder by Eq. 5 (cdpc), and without L_pref (no_pref, Fig. 7)
     matrix:
@@ -178,10 +193,12 @@ stages:
     outs:
       - data/cdpc/${item.task}/seed${item.seed}/decoder_${item.variant}:   # persist: resumes
           persist: true
-      - data/notebooks/decoder/${item.task}/${item.seed}/${item.variant}.ipynb
+      - data/notebooks/decoder/${item.task}/${item.seed}/${item.variant}.ipynb:
+          persist: true
     metrics:
       - metrics/cdpc/${item.task}/seed${item.seed}/decoder_${item.variant}.json:
           cache: false
+          persist: true
 
   evaluate:           # true target returns of CDPC and the references; the decoder curve
     matrix:
@@ -208,12 +225,15 @@ stages:
       - mpc
       - evaluation
     outs:
-      - data/notebooks/evaluate/${item.task}/${item.seed}.ipynb
+      - data/notebooks/evaluate/${item.task}/${item.seed}.ipynb:
+          persist: true
     metrics:
       - metrics/cdpc/${item.task}/seed${item.seed}/evaluation.json:
           cache: false
+          persist: true
       - metrics/cdpc/${item.task}/seed${item.seed}/returns.csv:
           cache: false
+          persist: true
     plots:
       - metrics/cdpc/${item.task}/seed${item.seed}/curve.csv:
           cache: false
@@ -222,6 +242,7 @@ stages:
           title: "${item.task} seed ${item.seed}: decoder performance"
           x_label: decoder training iterations
           y_label: average validation return
+          persist: true
 
   baselines:          # BC-top-X%, SAC-Off-TR, SAC-Off-RM: target policies learned from D_tar alone
     matrix:
@@ -246,13 +267,17 @@ stages:
       - evaluation.episodes
       - data.max_episode_steps
     outs:
-      - data/cdpc/${item.task}/seed${item.seed}/baselines
-      - data/notebooks/baselines/${item.task}/${item.seed}.ipynb
+      - data/cdpc/${item.task}/seed${item.seed}/baselines:
+          persist: true
+      - data/notebooks/baselines/${item.task}/${item.seed}.ipynb:
+          persist: true
     metrics:
       - metrics/cdpc/${item.task}/seed${item.seed}/baselines.json:
           cache: false
+          persist: true
       - metrics/cdpc/${item.task}/seed${item.seed}/baseline_returns.csv:
           cache: false
+          persist: true
 
   dcc:                # DCC: unsupervised correspondences (no reward, no preferences); pi_src through them
     matrix:
@@ -284,12 +309,15 @@ stages:
     outs:
       - data/cdpc/${item.task}/seed${item.seed}/dcc:   # persist: resumes
           persist: true
-      - data/notebooks/dcc/${item.task}/${item.seed}.ipynb
+      - data/notebooks/dcc/${item.task}/${item.seed}.ipynb:
+          persist: true
     metrics:
       - metrics/cdpc/${item.task}/seed${item.seed}/dcc.json:
           cache: false
+          persist: true
       - metrics/cdpc/${item.task}/seed${item.seed}/dcc_returns.csv:
           cache: false
+          persist: true
     plots:
       - metrics/cdpc/${item.task}/seed${item.seed}/dcc_curve.csv:
           cache: false
@@ -298,6 +326,7 @@ stages:
           title: "${item.task} seed ${item.seed}: planner with DCC's state map"
           x_label: DCC training steps
           y_label: average validation return
+          persist: true
 
   cmd:                # CMD (from its description): unsupervised correspondences; pi_src through them
     matrix:
@@ -314,12 +343,15 @@ stages:
     outs:
       - data/cdpc/${item.task}/seed${item.seed}/cmd:   # persist: resumes
           persist: true
-      - data/notebooks/cmd/${item.task}/${item.seed}.ipynb
+      - data/notebooks/cmd/${item.task}/${item.seed}.ipynb:
+          persist: true
     metrics:
       - metrics/cdpc/${item.task}/seed${item.seed}/cmd.json:
           cache: false
+          persist: true
       - metrics/cdpc/${item.task}/seed${item.seed}/cmd_returns.csv:
           cache: false
+          persist: true
     plots:
       - metrics/cdpc/${item.task}/seed${item.seed}/cmd_curve.csv:
           cache: false
@@ -328,6 +360,7 @@ stages:
           title: "${item.task} seed ${item.seed}: planner with CMD's state map"
           x_label: CMD training steps
           y_label: average validation return
+          persist: true
 
   dcc_check:          # DCC and CMD where there is no CII: Reacher as its own target, coordinates permuted
     cmd: python -m cdpc.stage dcc_check
@@ -349,13 +382,15 @@ stages:
     outs:
       - data/dcc_check:   # persist: resumes
           persist: true
-      - data/notebooks/dcc_check.ipynb
+      - data/notebooks/dcc_check.ipynb:
+          persist: true
       - figures/dcc_check:
           cache: false
           persist: true
     metrics:
       - metrics/dcc_check.json:
           cache: false
+          persist: true
 
   cat_tr:             # CAT-TR: PPO in the target with the true reward through pi_src (privileged)
     matrix:
@@ -384,12 +419,15 @@ stages:
     outs:
       - data/cdpc/${item.task}/seed${item.seed}/cat_tr:   # persist: resumes
           persist: true
-      - data/notebooks/cat_tr/${item.task}/${item.seed}.ipynb
+      - data/notebooks/cat_tr/${item.task}/${item.seed}.ipynb:
+          persist: true
     metrics:
       - metrics/cdpc/${item.task}/seed${item.seed}/cat_tr.json:
           cache: false
+          persist: true
       - metrics/cdpc/${item.task}/seed${item.seed}/cat_tr_returns.csv:
           cache: false
+          persist: true
     plots:
       - metrics/cdpc/${item.task}/seed${item.seed}/cat_tr_curve.csv:
           cache: false
@@ -398,6 +436,7 @@ stages:
           title: "${item.task} seed ${item.seed}: planner with CAT's state encoder"
           x_label: PPO timesteps
           y_label: average validation return
+          persist: true
 
   naive:              # App. B / Fig. 12: pi_src through CDPC's decoder and a preference-trained action encoder
     matrix:
@@ -423,12 +462,15 @@ stages:
     outs:
       - data/cdpc/${item.task}/seed${item.seed}/naive:   # persist: resumes
           persist: true
-      - data/notebooks/naive/${item.task}/${item.seed}.ipynb
+      - data/notebooks/naive/${item.task}/${item.seed}.ipynb:
+          persist: true
     metrics:
       - metrics/cdpc/${item.task}/seed${item.seed}/naive.json:
           cache: false
+          persist: true
       - metrics/cdpc/${item.task}/seed${item.seed}/naive_returns.csv:
           cache: false
+          persist: true
     plots:
       - metrics/cdpc/${item.task}/seed${item.seed}/naive_curve.csv:
           cache: false
@@ -437,6 +479,7 @@ stages:
           title: "${item.task} seed ${item.seed}: naive CDPC (Fig. 12)"
           x_label: action-encoder training iterations
           y_label: average validation return
+          persist: true
 
   cdpc_figures:       # Fig. 6, 7, 8 and the planners, aggregated over seeds
     foreach: ${study.tasks}
@@ -449,15 +492,18 @@ stages:
       params:
         - study.seeds
       outs:
-        - data/notebooks/cdpc_figures/${item}.ipynb
+        - data/notebooks/cdpc_figures/${item}.ipynb:
+            persist: true
         - figures/cdpc/${item}:
             cache: false
             persist: true
       metrics:
         - metrics/cdpc_summary/${item}.json:
             cache: false
+            persist: true
         - metrics/cdpc_summary/${item}.csv:
             cache: false
+            persist: true
 
 plots:
   - gridworld training loss:

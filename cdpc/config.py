@@ -7,6 +7,10 @@ output is touched. Library modules never read params.yaml; they take arguments.
 Profiles (profiles/<name>.yaml) are partial overrides of params.yaml: `load(path,
 profile="smoke")` merges one in before validating.
 
+`check` (run by `make repro` before `dvc repro`) also catches, in one line, what DVC itself
+reports unclearly or not at all: a YAML error (file:line:column), an empty file, a top
+level that is not a mapping, a key given twice, a string where a list belongs.
+
     python -m cdpc.config check [params.yaml] [--profile smoke]
 """
 
@@ -16,6 +20,7 @@ import argparse
 import copy
 import dataclasses
 import difflib
+import math
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,7 +35,12 @@ PROFILES_DIR = "profiles"
 
 
 class ParamsError(ValueError):
-    """A parameter that is missing, misspelled, of the wrong type or out of range."""
+    """A parameter that is missing, misspelled, of the wrong type or out of range; one line."""
+
+    def __init__(self, message: str):
+        # Always one line: stages, `check` and cdpc-profile print it as the whole error
+        # (a key or a YAML problem could carry a line break).
+        super().__init__(" ".join(str(message).splitlines()))
 
 
 # --------------------------------------------------------------------------- rules
@@ -45,14 +55,33 @@ class Rule:
     check: Callable[[Any], bool] = lambda value: True
 
 
+# numpy's seeding (np.random.seed, which SB3 calls with the experts' and SAC-Off's seeds)
+# takes 0 .. 2**32 - 1, torch.manual_seed less than 2**64: every seed key is held to the former.
+SEED_MAX = 2**32 - 1
+
+
+def _is_int(x: Any) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool)  # YAML's true is an int to Python
+
+
+def _is_number(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
 def integer(minimum: int = 0) -> Rule:
     return Rule((int,), f"an integer >= {minimum}", lambda v: v >= minimum)
 
 
+def random_seed() -> Rule:
+    return Rule((int,), f"a seed, an integer in [0, {SEED_MAX}]", lambda v: 0 <= v <= SEED_MAX)
+
+
 def real(minimum: float = 0.0, *, strict: bool = False) -> Rule:
+    # .inf passes `>= 0` and every library that takes these (Adam, noise stds, weights), which
+    # then trains on inf / nan and exits 0: only finite numbers are allowed.
     if strict:
-        return Rule((int, float), f"a number > {minimum}", lambda v: v > minimum)
-    return Rule((int, float), f"a number >= {minimum}", lambda v: v >= minimum)
+        return Rule((int, float), f"a finite number > {minimum}", lambda v: math.isfinite(v) and v > minimum)
+    return Rule((int, float), f"a finite number >= {minimum}", lambda v: math.isfinite(v) and v >= minimum)
 
 
 def probability() -> Rule:
@@ -63,33 +92,40 @@ def share() -> Rule:
     return Rule((int, float), "a share in (0, 1]", lambda v: 0.0 < v <= 1.0)
 
 
+def open_share() -> Rule:
+    return Rule((int, float), "a share in (0, 1)", lambda v: 0.0 < v < 1.0)
+
+
 def shares() -> Rule:
-    return Rule((list,), "a non-empty list of distinct shares in (0, 1]",
-                lambda v: bool(v) and len(set(v)) == len(v)
-                and all(isinstance(x, (int, float)) and not isinstance(x, bool) and 0 < x <= 1 for x in v))
+    # The BC-top-X% policies are named by the whole percent (bc_top_10.pt): two shares that
+    # round to one percent would overwrite each other's policy and metrics.
+    return Rule((list,), "a non-empty list of shares in (0, 1], no two of the same whole percent",
+                lambda v: bool(v) and all(_is_number(x) and 0 < x <= 1 for x in v)
+                and len({round(100 * x) for x in v}) == len(v))
 
 
 def one_of(*choices: str) -> Rule:
     return Rule((str,), f"one of {', '.join(choices)}", lambda v: v in choices)
 
 
+# The list rules check every element's type before set(): an unhashable element (a nested
+# list) would otherwise raise TypeError instead of the one-line error.
 def names_from(choices: tuple[str, ...]) -> Rule:
     return Rule(
         (list,),
         f"a non-empty list of distinct names from: {', '.join(choices)}",
-        lambda v: bool(v) and len(set(v)) == len(v) and all(name in choices for name in v),
+        lambda v: bool(v) and all(isinstance(x, str) and x in choices for x in v) and len(set(v)) == len(v),
     )
 
 
-def distinct_ints(minimum: int = 0) -> Rule:
-    return Rule((list,), f"a non-empty list of distinct integers >= {minimum}",
-                lambda v: bool(v) and len(set(v)) == len(v)
-                and all(isinstance(x, int) and not isinstance(x, bool) and x >= minimum for x in v))
+def random_seeds() -> Rule:
+    return Rule((list,), f"a non-empty list of distinct integers in [0, {SEED_MAX}] (seeds)",
+                lambda v: bool(v) and all(_is_int(x) and 0 <= x <= SEED_MAX for x in v) and len(set(v)) == len(v))
 
 
 def positive_ints() -> Rule:
     return Rule((list,), "a non-empty list of integers >= 1",
-                lambda v: bool(v) and all(isinstance(x, int) and not isinstance(x, bool) and x >= 1 for x in v))
+                lambda v: bool(v) and all(_is_int(x) and x >= 1 for x in v))
 
 
 def param(rule: Rule, doc: str) -> Any:
@@ -113,7 +149,7 @@ def mapping_of(keys: tuple[str, ...], value: type | Rule, doc: str) -> Any:
 class GridworldParams:
     """The CII gridworld of Fig. 1 / App. A (stage `gridworld`)."""
 
-    seed: int = param(integer(0), "seed of the random trajectories and decoder initialisations")
+    seed: int = param(random_seed(), "seed of the random trajectories and decoder initialisations")
     trajectories: str = param(
         one_of("self_avoiding", "random"),
         "labelled target trajectories: every self-avoiding start-to-goal path, or random walks",
@@ -135,7 +171,7 @@ class StudyParams:
     """Which domain pairs and which learning seeds the MuJoCo/robosuite CDPC stages run."""
 
     tasks: list = param(names_from(PAIR_NAMES), "domain pairs (cdpc.envs.pair names)")
-    seeds: list = param(distinct_ints(0), "learning seeds of the models, decoder and planner stages "
+    seeds: list = param(random_seeds(), "learning seeds of the models, decoder and planner stages "
                                           "(experts and data have their own seeds)")
 
 
@@ -154,7 +190,7 @@ class SACParams:
     buffer_size: int = param(integer(1), "replay buffer capacity in transitions")
     learning_starts: int = param(integer(0), "random steps before the first update")
     gamma: float = param(probability(), "discount")
-    tau: float = param(probability(), "target network soft-update rate")
+    tau: float = param(share(), "target network soft-update rate (SACSettings: 0 < tau <= 1)")
     train_freq: int = param(integer(1), "env steps between updates")
     gradient_steps: int = param(integer(1), "gradient steps per update")
 
@@ -163,7 +199,7 @@ class SACParams:
 class ExpertParams:
     """Training and evaluation of the SAC experts (stage expert@ENV)."""
 
-    seed: int = param(integer(0), "seed of SAC and of its evaluation episodes")
+    seed: int = param(random_seed(), "seed of SAC and of its evaluation episodes")
     eval_every: int = param(integer(1), "env steps between evaluations (the learning curve)")
     eval_episodes: int = param(integer(1), "episodes of each evaluation (deterministic actions)")
     checkpoint_every: int = param(integer(1), "env steps between resumable checkpoints")
@@ -176,7 +212,7 @@ class ExpertParams:
 class DataParams:
     """The datasets: D_tar in each target env, rollouts with rewards in each source env."""
 
-    seed: int = param(integer(0), "seed of the collection (episode i resets with seed + i)")
+    seed: int = param(random_seed(), "seed of the collection (episode i resets with seed + i)")
     transitions: int = param(integer(1), "size of D_tar in transitions (paper: 5e5)")
     expert_ratio: float = param(probability(), "share of target-expert trajectories in D_tar (alpha)")
     source_transitions: int = param(integer(1), "transitions of source-domain data")
@@ -189,10 +225,11 @@ class DataParams:
 class PreferenceParams:
     """The scripted teacher's labels over pairs of D_tar trajectories."""
 
-    seed: int = param(integer(0), "seed of pair sampling, stochastic labels and flips")
+    seed: int = param(random_seed(), "seed of pair sampling, stochastic labels and flips")
     n_pairs: int = param(integer(1), "labelled training pairs")
     n_heldout_pairs: int = param(integer(1), "labelled held-out pairs (preference accuracy, App. C.3)")
-    heldout_fraction: float = param(probability(), "share of trajectories reserved for held-out pairs")
+    heldout_fraction: float = param(open_share(), "share of trajectories reserved for held-out pairs "
+                                                  "(PreferenceSettings: < 1; > 0 as there are held-out pairs)")
     teacher: str = param(one_of("deterministic", "bradley_terry"), "how a pair is labelled from true returns")
     temperature: float = param(real(0.0, strict=True), "Bradley-Terry temperature")
     flip_ratio: float = param(probability(), "share of labels flipped (Fig. 10: beta)")
@@ -286,7 +323,7 @@ class DCCParams:
 class DCCCheckParams:
     """DCC and CMD without CII (stage dcc_check): Reacher as its own target, coordinates permuted."""
 
-    seed: int = param(integer(0), "seed of the data, the permutations and the training")
+    seed: int = param(random_seed(), "seed of the data, the permutations and the training")
     transitions: int = param(integer(1), "steps of each of the two Reacher datasets (source, permuted target)")
     expert_ratio: float = param(probability(), "share of pi_src episodes in each dataset")
     source_model_iterations: int = param(integer(1), "steps of F_src")
@@ -316,9 +353,9 @@ class CATParams:
 
     timesteps: int = param(integer(1), "target-interaction budget of PPO (rounded up to whole rollouts; "
                                        "CAT's code: 2e6)")
-    n_steps: int = param(integer(1), "PPO rollout length (CAT: 2048)")
+    n_steps: int = param(integer(2), "PPO rollout length (CAT: 2048; SB3's PPO needs > 1)")
     n_epochs: int = param(integer(1), "PPO epochs a rollout (CAT: 10)")
-    batch_size: int = param(integer(1), "PPO minibatch (SB3's 64)")
+    batch_size: int = param(integer(2), "PPO minibatch (SB3's 64; SB3's PPO needs > 1), at most n_steps")
     learning_rate: float = param(real(0.0, strict=True), "PPO learning rate (CAT: 3e-4)")
     clip_range: float = param(real(0.0, strict=True), "PPO clip range (CAT: 0.2)")
     checkpoint_every: int = param(integer(1), "timesteps between checkpoints of G (Fig. 6); a multiple of n_steps")
@@ -400,7 +437,10 @@ def _reject_unknown(given, allowed: list[str], where: str, kind: str, source: st
 
 def _check_rule(rule: Rule, value: Any, where: str, source: str) -> Any:
     if not _type_ok(value, rule.types) or not rule.check(value):
-        raise ParamsError(f"{source}: {where} = {value!r} is not allowed: expected {rule.expected}")
+        # A string where a list belongs passes YAML, then breaks DVC's templating of every
+        # stage ("'Value' object is not iterable"): say how the list is written.
+        hint = f"; a YAML list is written [{value}]" if list in rule.types and isinstance(value, str) else ""
+        raise ParamsError(f"{source}: {where} = {value!r} is not allowed: expected {rule.expected}{hint}")
     return value
 
 
@@ -459,17 +499,60 @@ def _check_consistency(params: Params, source: str) -> None:
     if params.cat.checkpoint_every % params.cat.n_steps:
         raise ParamsError(f"{source}: cat.checkpoint_every = {params.cat.checkpoint_every} is not allowed: expected "
                           f"a multiple of cat.n_steps = {params.cat.n_steps} (checkpoints fall between rollouts)")
+    if params.cat.batch_size > params.cat.n_steps:  # CATSettings: a minibatch is part of one rollout
+        raise ParamsError(f"{source}: cat.batch_size = {params.cat.batch_size} is not allowed: expected at most "
+                          f"cat.n_steps = {params.cat.n_steps}")
+    _check_pair_counts(params, source)
+
+
+def _pairs(m: int) -> int:
+    return m * (m - 1) // 2
+
+
+def _check_pair_counts(params: Params, source: str) -> None:
+    """Pairs that no dataset of the configured size can hold (cdpc.data.make_preferences, naive).
+
+    A dataset of T transitions has at most T episodes, and the trajectories on each side of
+    the held-out split grow with the episode count: what fails at T episodes fails for any
+    dataset. The exact count is known only after collection; the library checks it then.
+    """
+    p, n = params.preferences, params.data.transitions
+    held = round(p.heldout_fraction * n)  # as make_preferences splits
+    if held < 2:
+        raise ParamsError(f"{source}: preferences.heldout_fraction = {p.heldout_fraction} is not allowed: of at most "
+                          f"data.transitions = {n} episodes it reserves {held}; held-out pairs need at least 2")
+    for key, count, m in (("n_heldout_pairs", p.n_heldout_pairs, held), ("n_pairs", p.n_pairs, n - held)):
+        if count > _pairs(m):
+            raise ParamsError(f"{source}: preferences.{key} = {count} is not allowed: expected at most {_pairs(m)}, "
+                              f"the distinct pairs of the at most {m} trajectories on its side of the split "
+                              f"(data.transitions = {n}, heldout_fraction = {p.heldout_fraction})")
+    most = _pairs(params.data.source_transitions)
+    if params.naive.source_pairs > most:
+        raise ParamsError(f"{source}: naive.source_pairs = {params.naive.source_pairs} is not allowed: expected at "
+                          f"most {most}, the distinct pairs of at most data.source_transitions = "
+                          f"{params.data.source_transitions} source episodes")
+
+
+def _check_top_level(raw: Any, source: str) -> dict:
+    """The file's top level: a mapping of sections (DVC reads an empty file as no params at all)."""
+    if raw is None:
+        raise ParamsError(f"{source}: the file holds no parameters (empty, or comments only); expected a mapping "
+                          f"of sections: {', '.join(SECTIONS)}")
+    if not isinstance(raw, dict):
+        shown = repr(raw) if len(repr(raw)) <= 60 else repr(raw)[:57] + "..."
+        raise ParamsError(f"{source}: the top level must be a mapping of sections ({', '.join(SECTIONS)}), "
+                          f"got a {type(raw).__name__}: {shown}")
+    return raw
 
 
 def parse(raw: Any, source: str = "params.yaml") -> Params:
     """Validate a params mapping (as read from YAML) into typed, frozen sections."""
-    if not isinstance(raw, dict):
-        raise ParamsError(f"{source}: expected a mapping of sections, got {type(raw).__name__}")
+    _check_top_level(raw, source)
     _reject_unknown(raw, list(SECTIONS), "", "section", source)
     parsed = {}
     for name, cls in SECTIONS.items():
         if name not in raw:
-            raise ParamsError(f"{source}: missing section {name!r}")
+            raise ParamsError(f"{source}: missing section {name!r} ({cls.__doc__.splitlines()[0]})")
         parsed[name] = _parse_section(cls, raw[name], name, source)
     params = Params(**parsed)
     _check_consistency(params, source)
@@ -495,14 +578,58 @@ def merge(base: dict, override: dict) -> dict:
     return out
 
 
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """yaml.safe_load, except that a key given twice in one mapping is an error.
+
+    safe_load silently keeps the last value; DVC's reader refuses the file ("YAML file
+    structure is corrupted"), so both must see the same params.
+    """
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":  # `<<: *base` may be overridden key by key
+                continue
+            key = self.construct_object(key_node, deep=deep)
+            try:
+                duplicate = key in seen
+            except TypeError:  # unhashable: the base constructor reports it
+                break
+            if duplicate:
+                raise yaml.constructor.ConstructorError(None, None, f"duplicate key {key!r}", key_node.start_mark)
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
+def _yaml_error(path: Path, text: str, err: yaml.YAMLError) -> ParamsError:
+    """One line: file:line:column, the problem (and where its context started), no traceback."""
+    if isinstance(err, yaml.MarkedYAMLError):
+        mark, problem = err.problem_mark or err.context_mark, err.problem or err.context or str(err)
+        line, column = (mark.line + 1, mark.column + 1) if mark else (None, None)
+        if err.context and err.problem and err.context_mark:
+            problem += f" ({err.context} at {err.context_mark.line + 1}:{err.context_mark.column + 1})"
+    elif isinstance(err, yaml.reader.ReaderError):  # a character YAML refuses; its position counts characters
+        line = text.count("\n", 0, err.position) + 1
+        column = err.position - (text.rfind("\n", 0, err.position) + 1) + 1
+        problem = f"unacceptable character #x{err.character:04x}" if isinstance(err.character, int) else err.reason
+    else:
+        line, column, problem = None, None, str(err)
+    where = f"{path}:{line}:{column}" if line is not None else str(path)
+    return ParamsError(f"{where}: not valid YAML: {problem}")
+
+
 def read_yaml(path: str | Path) -> Any:
     path = Path(path)
     if not path.is_file():
         raise ParamsError(f"{path}: file not found")
     try:
-        return yaml.safe_load(path.read_text())
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as err:
+        raise ParamsError(f"{path}: cannot be read as UTF-8 text: {err}") from None
+    try:
+        return yaml.load(text, Loader=_UniqueKeyLoader)
     except yaml.YAMLError as err:
-        raise ParamsError(f"{path}: not valid YAML: {err}".replace("\n", " ")) from None
+        raise _yaml_error(path, text, err) from None
 
 
 def profile_names(root: str | Path) -> list[str]:
@@ -522,7 +649,7 @@ def profile_overrides(root: str | Path, profile: str) -> dict:
 def load_raw(path: str | Path = "params.yaml", profile: str | None = None) -> dict:
     """params.yaml as a plain dict, with a profile's overrides merged in if one is named."""
     path = Path(path)
-    raw = read_yaml(path)
+    raw = _check_top_level(read_yaml(path), str(path))  # a profile merges into a mapping only
     if profile not in (None, "default"):
         raw = merge(raw, profile_overrides(path.parent, profile))
     return raw

@@ -12,27 +12,28 @@ Training is a loop of short `learn` calls, so that between them we can
   1. evaluate on a separate env (deterministic actions, fixed seeds) -> learning_curve.csv,
   2. write a checkpoint (model + replay buffer + state.json) -> resumable after a kill.
 
-Layout of `out_dir` after `train_expert`:
-  expert.zip            the final model (load it with `load_expert`)
-  learning_curve.csv    step, return_mean, return_std, wall_seconds
-  checkpoint/
-    state.json          what the checkpoint is: env id, seed, settings, steps done, curve so far
-    model_<step>.zip    the SAC model at that step
-    replay_buffer_<step>.pkl
+Layout after `train_expert`:
+  out_dir/expert.zip            the final model (load it with `load_expert`)
+  out_dir/learning_curve.csv    step, return_mean, return_std
+  work_dir/<identity digest>/   one folder per identity (env, seed, settings), never shared:
+    state.json                  the last checkpoint: identity, steps done, curve so far
+    model_<step>.zip, replay_buffer_<step>.pkl   (each with a .sha256 content hash)
+    finished/<steps>/           expert.zip and learning_curve.csv of each finished total
 
-The checkpoint is crash-safe without renaming directories: the model and buffer files
-carry their step in their names, and state.json (written atomically, last) says which
-ones belong together. A kill while writing leaves the previous state.json pointing at
-complete files; the orphans are removed by the next checkpoint.
+Every file is byte-deterministic (no timings, fixed zip dates), so a retrain or a resume
+gives the same DVC hash and nothing downstream reruns. The checkpoint is crash-safe: the
+model and buffer files carry their step in their names, and state.json (written atomically,
+last) says which ones belong together; the orphans are removed by the next checkpoint.
 """
 
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import json
-import time
-import warnings
+import pickle
+import zipfile
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
@@ -41,23 +42,30 @@ from typing import Any, Callable, Iterator
 import numpy as np
 import torch
 from stable_baselines3 import SAC
+from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import Logger
 from tqdm import tqdm  # plain text bar: readable in logs and in papermill's captured stderr
 
 from cdpc.envs import make_env
-from cdpc.io import atomic_path, write_json, write_text
+from cdpc.io import DIGEST_SUFFIX, CorruptFileError, verify_file, write_bytes_verified, write_json, write_text
 from cdpc.threads import torch_threads
 
 # Evaluation episodes are reset with seeds far from the training seed, so the eval env never
 # replays the training env's initial states and never touches its RNG.
 EVAL_SEED_OFFSET = 1_000_003
 
+# Training episodes start from seeds at or above this, away from every evaluation (see
+# `training_reset_seed`).
+TRAINING_RESET_SEED_BASE = 3_000_000_000
+
 CHECKPOINT_DIR = "checkpoint"
+CHECKPOINT_FORMAT = "cdpc-sac-checkpoint/2"  # exact resumption; format 1 (reseeded resumes) is not resumed
+FINISHED_DIR = "finished"
 STATE_FILE = "state.json"
 CURVE_FILE = "learning_curve.csv"
 MODEL_FILE = "expert.zip"
-CURVE_COLUMNS = ("step", "return_mean", "return_std", "wall_seconds")
+CURVE_COLUMNS = ("step", "return_mean", "return_std")
 
 
 # --------------------------------------------------------------------------------------
@@ -116,17 +124,12 @@ class SACSettings:
 
 @dataclass
 class ExpertReport:
-    """What one `train_expert` call produced.
-
-    train_seconds sums every session's wall time (this call's and those recorded in the
-    checkpoint it resumed from), so the README can report the true cost of an expert.
-    """
+    """What one `train_expert` call produced (its wall time is the stage runner's to log)."""
 
     env_id: str
     steps: int
     return_mean: float
     return_std: float
-    train_seconds: float
     resumed_from_step: int
 
     def to_dict(self) -> dict[str, Any]:
@@ -138,11 +141,17 @@ class ExpertReport:
 # --------------------------------------------------------------------------------------
 
 
+def save_expert(model: SAC, path: str | Path) -> None:
+    """Write `model` as an expert.zip `load_expert` accepts: deterministic bytes, content hash beside."""
+    write_bytes_verified(path, sb3_zip_bytes(model, _UNSAVED))
+
+
 def load_expert(path: str | Path, device: str = "auto") -> SAC:
     """Load a SAC expert saved by `train_expert` (its expert.zip), without an env."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no expert model at {path} (expected the expert.zip of train_expert)")
+    verify_file(path)  # CorruptFileError: one line naming the file and the stage that remakes it
     try:
         return SAC.load(path, device=device)
     except Exception as err:  # zipfile.BadZipFile, EOFError, pickle errors...
@@ -297,7 +306,7 @@ def _read_checkpoint_state(ckpt_dir: Path) -> dict[str, Any] | None:
         return None
     try:
         state = json.loads(state_path.read_text())
-        for key in ("env_id", "seed", "sac", "steps", "model_file", "buffer_file", "curve", "train_seconds"):
+        for key in ("identity", "steps", "model_file", "buffer_file", "curve"):
             state[key]
     except (json.JSONDecodeError, KeyError, TypeError, UnicodeDecodeError) as err:
         raise RuntimeError(
@@ -308,7 +317,7 @@ def _read_checkpoint_state(ckpt_dir: Path) -> dict[str, Any] | None:
 
 
 def _load_checkpoint(ckpt_dir: Path, state: dict[str, Any], env, device: str) -> SAC:
-    """The SAC model and replay buffer a checkpoint's state.json points to."""
+    """The SAC model and replay buffer a checkpoint's state.json points to, both hash-checked."""
     model_path = ckpt_dir / state["model_file"]
     buffer_path = ckpt_dir / state["buffer_file"]
     for path in (model_path, buffer_path):
@@ -317,6 +326,10 @@ def _load_checkpoint(ckpt_dir: Path, state: dict[str, Any], env, device: str) ->
                 f"checkpoint file {path} named in {ckpt_dir / STATE_FILE} is missing. "
                 f"Delete the folder {ckpt_dir} to start this expert over."
             )
+        try:
+            verify_file(path)
+        except CorruptFileError as err:
+            raise RuntimeError(f"{err}. Delete the folder {ckpt_dir} to start this expert over.") from err
     try:
         model = SAC.load(model_path, env=env, device=device)
     except Exception as err:
@@ -333,12 +346,47 @@ def _load_checkpoint(ckpt_dir: Path, state: dict[str, Any], env, device: str) ->
     return model
 
 
+# What SB3 would save of an expert that holds wall-clock times or the episode in progress:
+# left out, so that the same training gives the same bytes. None of it affects learning: the
+# episode in progress is restarted at every checkpoint boundary (see `train_expert`).
+_UNSAVED = ("ep_info_buffer", "ep_success_buffer", "_last_obs", "_last_episode_starts", "_last_original_obs")
+_ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)  # zip's earliest date, for every member
+
+
+def sb3_zip_bytes(model: BaseAlgorithm, exclude: tuple[str, ...] = ()) -> bytes:
+    """SB3's zip of `model` (SAC, PPO), byte-deterministic for the same training.
+
+    Left out or zeroed: the start time of `learn`, the seconds in each episode's record
+    (Monitor's "t") and the members' dates, so a rerun or a resumed run gives the same bytes
+    (and the same DVC hash). `exclude`: more attributes not to save.
+    """
+    episodes = getattr(model, "ep_info_buffer", None) or ()
+    times = [info.get("t") for info in episodes]
+    written = io.BytesIO()
+    try:
+        for info in episodes:
+            if "t" in info:
+                info["t"] = 0.0
+        model.save(written, exclude=["start_time", *exclude])
+    finally:
+        for info, t in zip(episodes, times):
+            if t is not None:
+                info["t"] = t
+    out = io.BytesIO()
+    with zipfile.ZipFile(written) as source, zipfile.ZipFile(out, "w") as target:
+        for info in source.infolist():
+            member = zipfile.ZipInfo(info.filename, date_time=_ZIP_EPOCH)
+            member.compress_type, member.external_attr = info.compress_type, info.external_attr
+            target.writestr(member, source.read(info))
+    return out.getvalue()
+
+
 # The per-transition arrays of SB3's ReplayBuffer (all of shape (buffer_size, n_envs, ...)).
 _BUFFER_ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
 
 
-def _save_buffer(model: SAC, path: Path) -> None:
-    """Pickle the replay buffer with only its filled rows.
+def _buffer_bytes(model: SAC) -> bytes:
+    """The replay buffer pickled (as SB3's save_replay_buffer does) with only its filled rows.
 
     SB3 pickles all buffer_size rows, filled or not: 232 MB for a 1e6 buffer on Reacher
     after 5000 steps. Until the buffer is full, rows from `pos` on are zeros, so we cut them
@@ -346,13 +394,12 @@ def _save_buffer(model: SAC, path: Path) -> None:
     """
     buffer = model.replay_buffer
     if buffer.full:
-        model.save_replay_buffer(path)
-        return
+        return pickle.dumps(buffer, protocol=pickle.HIGHEST_PROTOCOL)
     full_arrays = {name: getattr(buffer, name) for name in _BUFFER_ARRAYS if hasattr(buffer, name)}
     try:
         for name, array in full_arrays.items():
             setattr(buffer, name, array[: buffer.pos])
-        model.save_replay_buffer(path)
+        return pickle.dumps(buffer, protocol=pickle.HIGHEST_PROTOCOL)
     finally:
         for name, array in full_arrays.items():
             setattr(buffer, name, array)
@@ -373,22 +420,35 @@ def _write_checkpoint(ckpt_dir: Path, model: SAC, state: dict[str, Any]) -> None
     ckpt_dir.mkdir(parents=True, exist_ok=True)
     step = state["steps"]
     model_file, buffer_file = f"model_{step}.zip", f"replay_buffer_{step}.pkl"
-    with atomic_path(ckpt_dir / model_file) as tmp:
-        model.save(tmp)
-    with atomic_path(ckpt_dir / buffer_file) as tmp:
-        _save_buffer(model, tmp)
+    write_bytes_verified(ckpt_dir / model_file, sb3_zip_bytes(model, _UNSAVED))
+    write_bytes_verified(ckpt_dir / buffer_file, _buffer_bytes(model))
     write_json(ckpt_dir / STATE_FILE, {**state, "model_file": model_file, "buffer_file": buffer_file})
+    keep = {STATE_FILE, model_file, buffer_file} | {f"{name}{DIGEST_SUFFIX}" for name in (model_file, buffer_file)}
     for path in ckpt_dir.iterdir():  # files of older checkpoints and of interrupted writes
-        if path.name not in (STATE_FILE, model_file, buffer_file):
+        if path.is_file() and path.name not in keep:
             path.unlink()
 
 
-def _write_curve(path: Path, rows: list[dict[str, float]]) -> None:
+def _curve_text(rows: list[dict[str, float]]) -> str:
     buffer = io.StringIO()
     writer = csv.DictWriter(buffer, fieldnames=CURVE_COLUMNS, lineterminator="\n")
     writer.writeheader()
     writer.writerows(rows)
-    write_text(path, buffer.getvalue())
+    return buffer.getvalue()
+
+
+def training_reset_seed(seed: int, step: int) -> int:
+    """The seed of the training env's reset at checkpoint boundary `step` of learning seed `seed`.
+
+    In [TRAINING_RESET_SEED_BASE, 2**32): apart from every evaluation and validation episode
+    (small seeds), from the experts' own evaluation (EVAL_SEED_OFFSET + i) and from D_tar's
+    hashed reset seeds (< 2**31), so no expert trains from an initial state it is measured on.
+    """
+    return TRAINING_RESET_SEED_BASE + (int(seed) * 1_000_003 + int(step)) % 1_000_000_000
+
+
+def _digest(identity: dict[str, Any]) -> str:
+    return hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:16]
 
 
 def train_expert(
@@ -401,21 +461,27 @@ def train_expert(
     eval_every: int,
     eval_episodes: int,
     checkpoint_every: int,
+    work_dir: Path | None = None,
     progress: bool = True,
     torch_threads: int = 1,
     env_kwargs: dict | None = None,
 ) -> ExpertReport:
     """Train (or resume training) a SAC expert for `env_id` up to `total_steps` env steps.
 
-    Resumes from out_dir/checkpoint when it was made for the same env id, seed and settings;
-    otherwise warns and starts over. A resumed run continues the same training (weights,
-    optimisers, alpha, replay buffer, step count) but is not bit-identical to an
-    uninterrupted one: the training episode restarts at the checkpoint and the RNGs are
-    reseeded with seed + resumed step. Same seed, settings and resume points -> same result.
+    Writes out_dir/expert.zip and out_dir/learning_curve.csv, nothing else. Checkpoints live
+    in work_dir (default out_dir/checkpoint), one folder per identity (env id, seed, SAC
+    settings, env_kwargs): runs of other settings never destroy each other's, so going back to
+    earlier settings (a profile switch) resumes or republishes instead of retraining.
+
+    Exact resumption: at every checkpoint boundary (a multiple of checkpoint_every) an
+    uninterrupted run and a resumed one do the same thing, they reseed every RNG and restart
+    the episode from `training_reset_seed(seed, step)`, so a run killed anywhere and resumed
+    gives the byte-identical expert.zip. The weights, optimisers, alpha and replay buffer come
+    back from the checkpoint; the steps since the last boundary are redone.
 
     torch_threads: intra-op threads on CPU while training (restored afterwards).
     env_kwargs: passed to `make_env` for the training and evaluation envs (e.g. a shorter
-    horizon in tests); part of the checkpoint's identity.
+    horizon in tests); part of the identity.
     """
     # Check everything cheap before any long compute.
     for name, value in (("total_steps", total_steps), ("eval_every", eval_every),
@@ -424,72 +490,55 @@ def train_expert(
         if int(value) <= 0:
             raise ValueError(f"{name} must be positive, got {value!r}")
     out_dir = Path(out_dir)
-    ckpt_dir = out_dir / CHECKPOINT_DIR
-    device = _training_device()
     env_kwargs = dict(env_kwargs or {})
+    identity = {"env_id": env_id, "seed": int(seed), "sac": sac.to_dict(), "eval_every": int(eval_every),
+                "eval_episodes": int(eval_episodes), "checkpoint_every": int(checkpoint_every),
+                "env_kwargs": env_kwargs, "format": CHECKPOINT_FORMAT}
+    ckpt_dir = Path(work_dir if work_dir is not None else out_dir / CHECKPOINT_DIR) / _digest(identity)
+    finished_dir = ckpt_dir / FINISHED_DIR / str(int(total_steps))
     env = make_env(env_id, **env_kwargs)  # unknown env -> KeyError listing the known ones
-    eval_env = make_env(env_id, **env_kwargs)
-    identity = {"env_id": env_id, "seed": int(seed), "sac": sac.to_dict()}
-    if env_kwargs:
-        identity["env_kwargs"] = env_kwargs
+    env.close()
+    if (finished_dir / MODEL_FILE).is_file():  # this very run is done: publish it again
+        return _publish(finished_dir, out_dir, env_id, int(total_steps), resumed_from=int(total_steps))
 
+    device = _training_device()
+    env = make_env(env_id, **env_kwargs)
+    eval_env = make_env(env_id, **env_kwargs)
     try:
         with _torch_threads(device, torch_threads):
-            # Resume or start fresh.
             state = _read_checkpoint_state(ckpt_dir)
-            if state is not None and {k: state.get(k) for k in identity} != identity:
-                differs = [k for k in identity if state.get(k) != identity[k]]
-                warnings.warn(
-                    f"checkpoint {ckpt_dir} was made with another {', '.join(differs)} "
-                    f"({ {k: state.get(k) for k in differs} } vs { {k: identity[k] for k in differs} }); "
-                    "starting over.",
-                    stacklevel=2,
-                )
-                state = None
+            if state is not None and state["identity"] != identity:
+                raise RuntimeError(f"checkpoint {ckpt_dir} belongs to another run; delete the folder")
             if state is not None and state["steps"] > total_steps:
-                raise ValueError(
-                    f"checkpoint {ckpt_dir} has {state['steps']} steps, more than total_steps={total_steps}; "
-                    "raise total_steps or delete the checkpoint folder."
-                )
+                print(f"[experts] {env_id}: the checkpoint in {ckpt_dir} is past step {total_steps}; starting over")
+                state = None
             if state is None:
                 model = _new_model(env, sac, seed, device)
-                resumed_from, curve, earlier_seconds = 0, [], 0.0
+                resumed_from, curve = 0, []
             else:
                 model = _load_checkpoint(ckpt_dir, state, env, device)
                 resumed_from, curve = int(state["steps"]), list(state["curve"])
-                # SB3's load does not restore the RNG streams; reseed from where we resume so
-                # that a resumed run is itself reproducible.
-                model.set_random_seed(int(seed) + resumed_from)
-                earlier_seconds = float(state["train_seconds"])
                 print(f"[experts] {env_id}: resuming from step {resumed_from} of {ckpt_dir}")
 
             # A logger without outputs: otherwise every `learn` call below would create an
             # empty /tmp/SB3-<date> folder. The learning curve is our log.
             model.set_logger(Logger(folder=None, output_formats=[]))
-            start = time.perf_counter()
             policy = expert_policy(model, deterministic=True)
 
-            def seconds_so_far() -> float:
-                return earlier_seconds + time.perf_counter() - start
-
-            def evaluate(step: int) -> np.ndarray:
+            def evaluate(step: int) -> None:
                 returns = _episode_returns(policy, eval_env, eval_episodes, seed + EVAL_SEED_OFFSET)
-                curve.append({"step": step, "return_mean": float(returns.mean()),
-                              "return_std": float(returns.std()), "wall_seconds": round(seconds_so_far(), 3)})
-                _write_curve(out_dir / CURVE_FILE, curve)
-                return returns
-
-            def checkpoint(step: int) -> None:
-                _write_checkpoint(ckpt_dir, model, {**identity, "steps": step, "curve": curve,
-                                                    "train_seconds": seconds_so_far(),
-                                                    "model_file": None, "buffer_file": None})
+                curve.append({"step": step, "return_mean": float(returns.mean()), "return_std": float(returns.std())})
 
             steps = resumed_from
-            last_eval = curve[-1]["step"] if curve else None
             with tqdm(total=total_steps, initial=steps, disable=not progress, unit="step",
                       desc=f"SAC {env_id}", dynamic_ncols=True) as bar:
                 callback = _TqdmSteps(bar)
                 while steps < total_steps:
+                    if steps % checkpoint_every == 0:
+                        # A boundary: the same fresh start whether or not the process was
+                        # killed since the last one (the ongoing episode is cut here).
+                        model.set_random_seed(training_reset_seed(seed, steps))
+                        model._last_obs = None  # SB3 then resets the env with the seed above
                     # Learn up to the next evaluation or checkpoint boundary, whichever is first.
                     next_eval = (steps // eval_every + 1) * eval_every
                     next_ckpt = (steps // checkpoint_every + 1) * checkpoint_every
@@ -499,21 +548,26 @@ def train_expert(
                     steps = model.num_timesteps
                     if steps % eval_every == 0 or steps == total_steps:
                         evaluate(steps)
-                        last_eval = steps
-                    if steps % checkpoint_every == 0 or steps == total_steps:
-                        checkpoint(steps)
-
-            # The final evaluation is the last curve row. When the checkpoint had already reached
-            # total_steps (a rerun after a kill between checkpoint and expert.zip), that row is
-            # in the saved curve; otherwise evaluate now.
-            if last_eval != steps:
+                    if steps % checkpoint_every == 0:
+                        _write_checkpoint(ckpt_dir, model, {"identity": identity, "steps": steps, "curve": curve,
+                                                            "model_file": None, "buffer_file": None})
+            if not curve or curve[-1]["step"] != steps:  # resumed at total_steps: evaluate now
                 evaluate(steps)
-            with atomic_path(out_dir / MODEL_FILE) as tmp:
-                model.save(tmp)
-            final = curve[-1]
-            return ExpertReport(env_id=env_id, steps=int(steps), return_mean=final["return_mean"],
-                                return_std=final["return_std"], train_seconds=seconds_so_far(),
-                                resumed_from_step=resumed_from)
+            # The finished run is kept beside the checkpoint, then published.
+            write_bytes_verified(finished_dir / MODEL_FILE, sb3_zip_bytes(model, _UNSAVED))
+            write_text(finished_dir / CURVE_FILE, _curve_text(curve))
+            return _publish(finished_dir, out_dir, env_id, int(steps), resumed_from=resumed_from)
     finally:
         env.close()
         eval_env.close()
+
+
+def _publish(finished_dir: Path, out_dir: Path, env_id: str, steps: int, *, resumed_from: int) -> ExpertReport:
+    """Copy a finished run's expert.zip and learning curve into out_dir; its report."""
+    verify_file(finished_dir / MODEL_FILE)
+    write_bytes_verified(out_dir / MODEL_FILE, (finished_dir / MODEL_FILE).read_bytes())
+    curve_text = (finished_dir / CURVE_FILE).read_text()
+    write_text(out_dir / CURVE_FILE, curve_text)
+    final = list(csv.DictReader(io.StringIO(curve_text)))[-1]
+    return ExpertReport(env_id=env_id, steps=steps, return_mean=float(final["return_mean"]),
+                        return_std=float(final["return_std"]), resumed_from_step=resumed_from)

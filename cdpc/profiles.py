@@ -65,17 +65,21 @@ def overrides(base: dict, merged: dict) -> list[str]:
 def restrict(raw: dict, tasks: list[str] | None = None, seeds: list[int] | None = None) -> dict:
     """Params `raw` cut to `tasks` (study.tasks, and the experts of their envs alone) and `seeds`."""
     out = copy.deepcopy(raw)
+    # A section or mapping that is missing or not a mapping is left as it is: config.parse,
+    # which runs next, names it in one line (a KeyError here would be a traceback).
+    study, experts = (out.get(name) if isinstance(out.get(name), dict) else {} for name in ("study", "experts"))
     if tasks:
         unknown = [task for task in tasks if task not in PAIR_ENV_IDS]
         if unknown:
             raise config.ParamsError(f"--tasks: unknown task {', '.join(map(repr, unknown))}; "
                                      f"allowed: {', '.join(PAIR_ENV_IDS)}")
-        out["study"]["tasks"] = list(dict.fromkeys(tasks))
+        study["tasks"] = list(dict.fromkeys(tasks))
         needed = {env_key(env_id) for task in tasks for env_id in PAIR_ENV_IDS[task]}
         for steps in ("source_steps", "target_steps"):
-            out["experts"][steps] = {env: n for env, n in out["experts"][steps].items() if env in needed}
+            if isinstance(experts.get(steps), dict):
+                experts[steps] = {env: n for env, n in experts[steps].items() if env in needed}
     if seeds:
-        out["study"]["seeds"] = list(seeds)
+        study["seeds"] = list(seeds)
     return out
 
 

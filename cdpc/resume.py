@@ -6,18 +6,25 @@ optimisers, its sampling generator, torch's global random state, its log so far 
 step. A later call with the same run id (settings, seed, a fingerprint of the data) goes on
 from there and ends bit-identical to an uninterrupted run; a call with another run id
 starts afresh (`read_state` returns None) and the caller clears its stale checkpoints.
+
+Every file here is verified by the SHA-256 recorded when it was written (cdpc.io). A state
+or checkpoint that fails the check (corrupt, or written before hashes were recorded) is not
+resumed from: the run starts afresh with a warning, so rerunning the stage remakes every file.
+The state is saved byte-stable (cdpc.io.write_torch): a resumed run writes the very bytes of
+an uninterrupted one, and its output folder keeps its DVC hash.
 """
 
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 from typing import Callable
 
 import pandas as pd
 import torch
 
-from cdpc.io import atomic_path, write_torch
+from cdpc.io import DIGEST_SUFFIX, CorruptFileError, atomic_path, load_torch, verify_file, write_torch
 
 STATE_FILE = "training_state.pt"
 LOG_FILE = "training_log.csv"
@@ -29,11 +36,19 @@ def _plain(run_id: dict) -> dict:
 
 
 def read_state(out_dir: str | Path, run_id: dict) -> dict | None:
-    """The training state saved in `out_dir` by a run of this `run_id`, else None."""
+    """The training state saved in `out_dir` by a run of this `run_id`, else None.
+
+    A state that fails its SHA-256 check is None too, with a warning: resuming from it could
+    not be trusted, and raising would make every rerun of the stage fail the same way.
+    """
     path = Path(out_dir) / STATE_FILE
     if not path.exists():
         return None
-    state = torch.load(path, map_location="cpu", weights_only=True)
+    try:
+        state = load_torch(path, map_location="cpu", weights_only=True)
+    except CorruptFileError as err:
+        warnings.warn(f"not resuming: {err}", RuntimeWarning, stacklevel=2)
+        return None
     matches = state.get("format") == STATE_FORMAT and state.get("run_id") == _plain(run_id)
     return state if matches else None
 
@@ -43,13 +58,22 @@ def resume_or_start(out_dir: str | Path, run_id: dict, *, modules: dict, optimiz
     """Go on from a matching saved state — its (log, step) — or start: ([], 0).
 
     Starting removes the checkpoints of another run (`stale`: a glob in out_dir/checkpoints)
-    and calls `save_start()` (which writes the step-0 checkpoint).
+    with their recorded hashes and calls `save_start()` (which writes the step-0 checkpoint).
+    A matching state is only resumed from if every checkpoint it leaves in place passes its
+    SHA-256 check (a resumed run does not rewrite the earlier ones); else the run starts afresh.
     """
+    checkpoints = Path(out_dir) / "checkpoints"
     state = read_state(out_dir, run_id)
     if state is not None:
-        return restore(state, modules, optimizers, generator)
-    for path in (Path(out_dir) / "checkpoints").glob(stale):
-        path.unlink()
+        try:
+            for path in sorted(checkpoints.glob(stale)):
+                verify_file(path)
+        except CorruptFileError as err:
+            warnings.warn(f"not resuming: {err}", RuntimeWarning, stacklevel=2)
+        else:
+            return restore(state, modules, optimizers, generator)
+    for path in [*checkpoints.glob(stale), *checkpoints.glob(stale + DIGEST_SUFFIX)]:
+        path.unlink(missing_ok=True)
     save_start()
     return [], 0
 

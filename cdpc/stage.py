@@ -5,21 +5,32 @@
     python -m cdpc.stage decoder reacher-3joints/0/cdpc       # a matrix stage: task/seed[/variant]
 
 This is the `cmd` of every notebook stage in dvc.yaml. It validates the whole of
-params.yaml before anything runs (a typo fails in a second, nothing is overwritten),
-converts the jupytext source (notebooks/<stage>.py) to a notebook, injects the stage's
-parameters into its `parameters` cell, and runs it with `papermill -k cdpc`. The executed
-notebook lands in data/notebooks/<stage>.ipynb (<stage>/<item>.ipynb for a foreach
-stage) only if every cell ran.
+params.yaml before anything runs (a typo fails in a second), converts the jupytext source
+(notebooks/<stage>.py) to a notebook, injects the stage's parameters into its `parameters`
+cell, and runs it with papermill on the `cdpc` kernel. The executed notebook lands in
+data/notebooks/<stage>.ipynb (<stage>/<item>.ipynb for a foreach stage).
+
+Nothing is lost. Every output in dvc.yaml is `persist`, so DVC deletes none before the
+command; this runner backs them up and restores them unless the notebook ran to the end
+(GuardedOutputs). The notebook runs in a session of its own that dies with the runner, even
+on SIGKILL; a SIGTERM or Ctrl-C stops it and every process it started before the outputs
+are restored. A failure ends in one line: the stage, the cell, the exception. Wall times
+go to .cdpc/stage_times.csv, outside anything DVC hashes.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
+import datetime
 import os
+import shutil
+import signal
 import subprocess
 import sys
 import tempfile
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -27,6 +38,7 @@ from typing import Callable
 import yaml
 
 from cdpc import config
+from cdpc.io import remove_temp_files
 from cdpc.paths import project_root
 
 KERNEL = "cdpc"
@@ -44,6 +56,7 @@ class Stage:
     notebook: str  # jupytext percent script, relative to the root
     parameters: Callable[[config.Params, str | None], dict]
     items: Callable[[config.Params], list[str]] | None = None
+    resumable: bool = False  # its outputs hold the state a killed run resumes from
 
 
 def _expert_parameters(role: str) -> Callable[[config.Params, str | None], dict]:
@@ -142,15 +155,16 @@ STAGES: dict[str, Stage] = {
     "data_target": Stage("notebooks/target_data.py", _target_data_parameters, items=_targets),
     "data_source": Stage("notebooks/source_data.py", _source_data_parameters, items=_sources),
     "models": Stage("notebooks/target_models.py", _models_parameters, items=_runs),
-    "decoder": Stage("notebooks/decoder.py", _decoder_parameters, items=_decoder_runs),
+    "decoder": Stage("notebooks/decoder.py", _decoder_parameters, items=_decoder_runs, resumable=True),
     "evaluate": Stage("notebooks/evaluate.py", _evaluate_parameters, items=_runs),
     "baselines": Stage("notebooks/baselines.py", _baseline_parameters, items=_runs),
-    "dcc": Stage("notebooks/correspondence.py", _correspondence_parameters("dcc"), items=_runs),
-    "cmd": Stage("notebooks/correspondence.py", _correspondence_parameters("cmd"), items=_runs),
-    "cat_tr": Stage("notebooks/cat_tr.py", _cat_parameters, items=_runs),
-    "naive": Stage("notebooks/naive_cdpc.py", _naive_parameters, items=_runs),
+    "dcc": Stage("notebooks/correspondence.py", _correspondence_parameters("dcc"), items=_runs, resumable=True),
+    "cmd": Stage("notebooks/correspondence.py", _correspondence_parameters("cmd"), items=_runs, resumable=True),
+    "cat_tr": Stage("notebooks/cat_tr.py", _cat_parameters, items=_runs, resumable=True),
+    "naive": Stage("notebooks/naive_cdpc.py", _naive_parameters, items=_runs, resumable=True),
     "dcc_check": Stage("notebooks/dcc_check.py",
-                       lambda params, _: {name: config.section_dict(params, name) for name in ("dcc_check", "dcc", "cmd")}),
+                       lambda params, _: {name: config.section_dict(params, name) for name in ("dcc_check", "dcc", "cmd")},
+                       resumable=True),
     "cdpc_figures": Stage("notebooks/cdpc_figures.py", _figures_parameters,
                           items=lambda params: list(params.study.tasks)),
 }
@@ -170,9 +184,192 @@ def _check_kernel() -> None:
         )
 
 
+WORK_DIR = Path(".cdpc")
+"""Machine-local state of the runner, neither in git nor in DVC: output backups, the partial
+outputs of failed resumable runs, expert checkpoints, stage wall times."""
+TIMES_FILE = WORK_DIR / "stage_times.csv"
+
+
+def dvc_address(name: str, item: str | None) -> str:
+    """The DVC name of stage `name` for `item`: DVC's own under `dvc repro` (it sets DVC_STAGE)."""
+    return os.environ.get("DVC_STAGE") or (name if item is None else f"{name}@{item.replace('/', '-')}")
+
+
+def stage_outputs(root: Path, address: str) -> list[Path]:
+    """Every output (outs, metrics, plots) dvc.yaml declares for stage `address`, read by DVC."""
+    from dvc.repo import Repo
+    from dvc.scm import NoSCM
+
+    try:  # reading dvc.yaml needs no git: a copy of the project outside one works too
+        with Repo(str(root), scm=NoSCM(str(root)), uninitialized=True) as repo:
+            (stage,) = repo.stage.collect(f"{root / 'dvc.yaml'}:{address}")
+            return [root / out.def_path for out in stage.outs]
+    except Exception as err:  # dvc's StageNotFound, a dvc.yaml that does not parse...
+        raise StageError(f"dvc.yaml: cannot read the outputs of stage {address!r}: {err}") from err
+
+
+class GuardedOutputs:
+    """A stage's outputs, replaced only by a successful run.
+
+    `begin` backs every output up (in .cdpc/backup) before the notebook starts; `commit`
+    drops the backup, `roll_back` puts it back. A non-resumable stage starts from no outputs,
+    as DVC would give it; a resumable one starts from its last outputs, or from the ones a
+    failed run left (kept in .cdpc/partial), so that it goes on where that run stopped. A
+    runner killed outright leaves its backup behind: the next `begin` rolls that run back.
+    """
+
+    def __init__(self, root: Path, address: str, paths: list[Path], resumable: bool) -> None:
+        self.root, self.paths, self.resumable = root, paths, resumable
+        folder = address.replace("/", "_")
+        self.backup = root / WORK_DIR / "backup" / folder
+        self.partial = root / WORK_DIR / "partial" / folder
+
+    def _inside(self, base: Path, path: Path) -> Path:
+        return base / path.relative_to(self.root)
+
+    def begin(self) -> None:
+        if self.backup.exists():  # a runner that died without cleaning up
+            self.roll_back()
+        self.backup.mkdir(parents=True)
+        for path in self.paths:
+            if path.exists():
+                _copy(path, self._inside(self.backup, path))
+        if self.resumable and self.partial.exists():
+            for path in self.paths:
+                _remove(path)
+                if self._inside(self.partial, path).exists():
+                    _move(self._inside(self.partial, path), path)
+            shutil.rmtree(self.partial)
+        elif not self.resumable:
+            for path in self.paths:
+                _remove(path)
+        for path in self.paths:
+            remove_temp_files(path)
+
+    def commit(self) -> None:
+        for path in self.paths:
+            remove_temp_files(path)
+        shutil.rmtree(self.backup)
+
+    def roll_back(self) -> None:
+        if self.resumable:
+            shutil.rmtree(self.partial, ignore_errors=True)
+        for path in self.paths:
+            if self.resumable and path.exists():
+                remove_temp_files(path)
+                _move(path, self._inside(self.partial, path))
+            _remove(path)
+            if self._inside(self.backup, path).exists():
+                _move(self._inside(self.backup, path), path)
+        shutil.rmtree(self.backup)
+
+
+def _copy(source: Path, target: Path) -> None:
+    target.parent.mkdir(parents=True, exist_ok=True)
+    if source.is_dir():
+        shutil.copytree(source, target, symlinks=True)
+    else:
+        shutil.copy2(source, target)
+
+
+def _move(source: Path, target: Path) -> None:
+    target.parent.mkdir(parents=True, exist_ok=True)
+    os.replace(source, target)
+
+
+def _remove(path: Path) -> None:
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path)
+    elif path.exists() or path.is_symlink():
+        path.unlink()
+
+
+def _die_with_parent() -> None:
+    """In the child, before exec: be killed when the runner dies, even by SIGKILL (Linux)."""
+    import ctypes
+
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except OSError:
+        pass  # not Linux: a SIGTERM to the runner still takes the children with it
+
+
+def _descendants(pid: int) -> list[int]:
+    """Every process below `pid` (the kernel runs in a session of its own, so not its group)."""
+    children: dict[int, list[int]] = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        children.setdefault(int(fields[1]), []).append(int(stat.parent.name))
+    found, todo = [], [pid]
+    while todo:
+        for child in children.get(todo.pop(), []):
+            found.append(child)
+            todo.append(child)
+    return found
+
+
+def _kill_tree(process: subprocess.Popen) -> None:
+    """Stop the notebook's process and everything it started (papermill, the kernel)."""
+    for pid in [process.pid, *_descendants(process.pid)]:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signal.SIGKILL)
+    process.wait()
+
+
+def _execute_notebook(source: str, executed: str, parameters: str, cwd: str) -> None:
+    """The child's work: papermill, whose failure the parent reports in one line."""
+    import papermill
+
+    try:
+        # log_output streams the cells' output (progress bars included) to this terminal.
+        papermill.execute_notebook(source, executed, parameters=yaml.safe_load(Path(parameters).read_text()),
+                                   kernel_name=KERNEL, cwd=cwd, log_output=True)
+    except papermill.PapermillExecutionError:
+        sys.exit(1)  # the error is in the executed notebook; the parent prints it
+
+
+def _notebook_error(executed: Path) -> str:
+    """'ExceptionName: message' of the first failed cell of a partly executed notebook."""
+    import nbformat
+
+    try:
+        notebook = nbformat.read(executed, as_version=4)
+    except Exception:
+        return "the notebook did not start (see the log above)"
+    for index, cell in enumerate(notebook.cells):
+        for output in cell.get("outputs", []):
+            if output.get("output_type") == "error":
+                message = str(output.get("evalue", "")).strip().splitlines() or [""]
+                return f"cell {index}: {output.get('ename')}: {message[0]}"
+    return "the kernel stopped without an error (killed?)"
+
+
+def _record_time(root: Path, address: str, seconds: float, outcome: str) -> None:
+    """Wall times go to a machine-local log, never into a file DVC hashes."""
+    path = root / TIMES_FILE
+    path.parent.mkdir(parents=True, exist_ok=True)
+    new = not path.exists()
+    with path.open("a") as log:
+        if new:
+            log.write("stage,seconds,outcome,finished_utc\n")
+        finished = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+        log.write(f"{address},{seconds:.1f},{outcome},{finished}\n")
+
+
+class _Interrupted(Exception):
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
 def run(name: str, item: str | None = None, root: Path | None = None, profile: str | None = None) -> Path:
     """Execute stage `name` (for `item`, if a foreach stage) in project `root`.
 
+    Validates every parameter first, then guards the stage's outputs (GuardedOutputs): a
+    failed, interrupted or killed run leaves the outputs of the last successful one.
     Returns the executed notebook's path.
     """
     if name not in STAGES:
@@ -187,29 +384,54 @@ def run(name: str, item: str | None = None, root: Path | None = None, profile: s
         if item not in allowed:
             raise StageError(f"stage {name!r} needs an item, one of: {', '.join(allowed)} (got {item!r})")
     _check_kernel()
+    address = dvc_address(name, item)
+    outputs = GuardedOutputs(root, address, stage_outputs(root, address), stage.resumable)
 
     import jupytext
 
     executed = root / EXECUTED_DIR / (f"{name}.ipynb" if item is None else f"{name}/{item}.ipynb")
-    executed.parent.mkdir(parents=True, exist_ok=True)  # papermill does not create folders
+    partial = executed.with_name(f".{executed.stem}.partial.ipynb")
+    start = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix=f"cdpc-{name}-") as tmp:
         source = Path(tmp) / f"{name}.input.ipynb"
         jupytext.write(jupytext.read(root / stage.notebook), source, fmt="ipynb")
         parameters = Path(tmp) / "parameters.yaml"
         parameters.write_text(yaml.safe_dump(stage.parameters(params, item)))
-        partial = executed.with_name(f".{executed.stem}.partial.ipynb")
-        papermill = [sys.executable, "-m", "papermill"]  # the one in this environment
-        # --log-output streams the cells' output (progress bars included) to this terminal.
-        command = [*papermill, "-k", KERNEL, "--cwd", str(root), "--log-output", "-f", str(parameters),
-                   str(source), str(partial)]
-        print("$ papermill", " ".join(command[3:]), flush=True)
-        result = subprocess.run(command, cwd=root)
-        if result.returncode != 0:
-            raise StageError(
-                f"stage {name!r} {item or ''} failed in notebook {stage.notebook}; the partly executed "
-                f"notebook is {partial.relative_to(root)} (the error is in its last cell)"
-            )
+        child = [sys.executable, "-c", "import sys; from cdpc.stage import _execute_notebook; "
+                 "_execute_notebook(*sys.argv[1:])", str(source), str(partial), str(parameters), str(root)]
+        print(f"$ papermill -k {KERNEL} {stage.notebook} {partial.relative_to(root)}  # {address}", flush=True)
+
+        def interrupt(signum, frame):
+            raise _Interrupted(signum)
+
+        handlers = {sig: signal.signal(sig, interrupt) for sig in (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)}
+        process = None
+        try:
+            outputs.begin()
+            executed.parent.mkdir(parents=True, exist_ok=True)
+            process = subprocess.Popen(child, cwd=root, start_new_session=True, preexec_fn=_die_with_parent)
+            returncode = process.wait()
+        except BaseException as err:
+            if process is not None:
+                _kill_tree(process)
+            outputs.roll_back()
+            _record_time(root, address, time.perf_counter() - start, "interrupted")
+            if isinstance(err, _Interrupted):
+                raise StageError(f"stage {address} stopped by {err}; its outputs are those of its last "
+                                 "successful run" + (" (its progress is kept for the next run)" if stage.resumable
+                                                     else "")) from None
+            raise
+        finally:
+            for sig, handler in handlers.items():
+                signal.signal(sig, handler)
+        if returncode != 0:
+            outputs.roll_back()
+            _record_time(root, address, time.perf_counter() - start, "failed")
+            raise StageError(f"stage {address} failed in {stage.notebook}, {_notebook_error(partial)} "
+                             f"(outputs left as they were; the partly executed notebook: {partial.relative_to(root)})")
         os.replace(partial, executed)
+        outputs.commit()
+        _record_time(root, address, time.perf_counter() - start, "done")
     return executed
 
 

@@ -22,8 +22,12 @@
 # * in a **target** env it produces the expert share α of the dataset D_tar and is the
 #   performance reference of the normalised score. No learner ever sees it.
 #
-# Training checkpoints every `checkpoint_every` steps: a killed stage, rerun, resumes from
-# its last checkpoint. The learning curve is a DVC plot (`dvc plots show`).
+# Training checkpoints every `checkpoint_every` steps into a machine-local work folder
+# (`.cdpc/work/experts/ENV`, one subfolder per settings): a killed stage, rerun, resumes from
+# its last checkpoint to the byte-identical expert, and going back to earlier settings (a
+# profile switch) finds its finished run there instead of retraining. Training episodes start
+# from reset seeds far from every evaluation episode's. The learning curve is a DVC plot
+# (`dvc plots show`).
 
 # %% tags=["parameters"]
 env = "Reacher-3joints-v0"
@@ -51,6 +55,7 @@ if not isinstance(expert_steps, int) or expert_steps < 1:
     raise config.ParamsError(f"expert_steps = {expert_steps!r} is not allowed: expected an integer >= 1")
 root = project_root()
 out = root / "data" / "experts" / env
+work = root / ".cdpc" / "work" / "experts" / env  # checkpoints: not a DVC output
 plots.apply_style()
 
 # %% [markdown]
@@ -60,7 +65,7 @@ plots.apply_style()
 report = experts.train_expert(
     env_id, expert_steps, out,
     sac=experts.SACSettings.from_dict(sac), seed=params.seed, eval_every=params.eval_every,
-    eval_episodes=params.eval_episodes, checkpoint_every=params.checkpoint_every, progress=True,
+    eval_episodes=params.eval_episodes, checkpoint_every=params.checkpoint_every, work_dir=work, progress=True,
 )
 report
 
@@ -79,6 +84,8 @@ fig = plots.plot_learning_curve(curve, title=f"{env}: SAC expert")
 # %%
 (root / "metrics" / "experts").mkdir(parents=True, exist_ok=True)
 write_text(root / "metrics" / "experts" / f"{env}_curve.csv", curve.to_csv(index=False))
-metrics = {**report.to_dict(), "env": env, "role": role, "seed": params.seed}
+# Only what the run computed: no timings, nor where it resumed from (the same expert either way).
+metrics = {"env": env, "env_id": report.env_id, "role": role, "seed": params.seed, "steps": report.steps,
+           "return_mean": report.return_mean, "return_std": report.return_std}
 write_json(root / "metrics" / "experts" / f"{env}.json", metrics)
 metrics

@@ -11,7 +11,7 @@ from stable_baselines3 import SAC
 from cdpc.baselines.cat import (CATSettings, cat_policy, checkpoint_iterations, checkpoint_path, train_cat)
 from cdpc.envs import make_env, pair
 from cdpc.evaluate import episode_returns
-from cdpc.experts import load_expert, policy_actions
+from cdpc.experts import load_expert, policy_actions, save_expert
 from cdpc.models.state_map import MLPMap
 
 PAIR = pair("reacher-3joints")
@@ -29,7 +29,7 @@ def source_expert(tmp_path_factory):
     env = make_env(PAIR.source_id)
     sac = SAC("MlpPolicy", env, policy_kwargs={"net_arch": [16, 16]}, buffer_size=100, seed=0, device="cpu")
     path = tmp_path_factory.mktemp("expert") / "expert.zip"
-    sac.save(path)
+    save_expert(sac, path)
     env.close()
     return path
 
@@ -209,7 +209,7 @@ def test_other_settings_in_the_same_folder_raise(source_expert, tmp_path):
         run(source_expert, tmp_path, n_epochs=3)
     other = SAC("MlpPolicy", make_env(PAIR.source_id), policy_kwargs={"net_arch": [16, 16]}, buffer_size=100,
                 seed=7, device="cpu")
-    other.save(tmp_path / "other.zip")
+    save_expert(other, tmp_path / "other.zip")
     with pytest.raises(ValueError, match="source_actor_sha256"):
         run(tmp_path / "other.zip", tmp_path)
     assert sorted(p.name for p in (tmp_path / "checkpoints").iterdir()) == before

@@ -303,11 +303,11 @@ def source_expert(tmp_path_factory):
     from stable_baselines3 import SAC
 
     from cdpc.envs import make_env
-    from cdpc.experts import load_expert
+    from cdpc.experts import load_expert, save_expert
 
     path = tmp_path_factory.mktemp("expert") / "expert.zip"
     env = make_env("cdpc/Reacher-obsreward-v0")
-    SAC("MlpPolicy", env, buffer_size=100, policy_kwargs={"net_arch": [8, 8]}, seed=0, device="cpu").save(path)
+    save_expert(SAC("MlpPolicy", env, buffer_size=100, policy_kwargs={"net_arch": [8, 8]}, seed=0, device="cpu"), path)
     env.close()
     return load_expert(path, device="cpu")
 

@@ -102,7 +102,7 @@ def test_unknown_profile_lists_the_known_ones():
 def test_corrupt_yaml_names_the_file(tmp_path):
     bad = tmp_path / "params.yaml"
     bad.write_text("gridworld: [unclosed\n")
-    with pytest.raises(config.ParamsError, match="params.yaml: not valid YAML"):
+    with pytest.raises(config.ParamsError, match=r"params.yaml:2:1: not valid YAML: expected ',' or '\]'"):
         config.load(bad)
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -55,26 +56,33 @@ def fresh_run(tmp_path_factory):
     return out_dir, train(out_dir, 200)
 
 
+def only_checkpoint(out_dir: Path) -> Path:
+    """The one identity folder under out_dir/checkpoint (the default work_dir)."""
+    (folder,) = (out_dir / "checkpoint").iterdir()
+    return folder
+
+
 def test_files_curve_and_report(fresh_run):
     out_dir, report = fresh_run
-    assert (out_dir / "expert.zip").is_file()
-    state = json.loads((out_dir / "checkpoint" / "state.json").read_text())
-    assert state["steps"] == 200 and state["env_id"] == ENV and state["seed"] == 0
-    assert SACSettings.from_dict(state["sac"]) == TINY
-    assert sorted(p.name for p in (out_dir / "checkpoint").iterdir()) == [
-        "model_200.zip", "replay_buffer_200.pkl", "state.json"]  # older checkpoints cleaned up
+    assert (out_dir / "expert.zip").is_file() and (out_dir / "expert.zip.sha256").is_file()
+    ckpt = only_checkpoint(out_dir)
+    state = json.loads((ckpt / "state.json").read_text())
+    assert state["steps"] == 200 and state["identity"]["env_id"] == ENV and state["identity"]["seed"] == 0
+    assert SACSettings.from_dict(state["identity"]["sac"]) == TINY
+    assert sorted(p.name for p in ckpt.iterdir() if p.is_file()) == [
+        "model_200.zip", "model_200.zip.sha256", "replay_buffer_200.pkl", "replay_buffer_200.pkl.sha256",
+        "state.json"]  # older checkpoints cleaned up
+    assert sorted(p.name for p in (ckpt / "finished" / "200").iterdir()) == [
+        "expert.zip", "expert.zip.sha256", "learning_curve.csv"]
 
     curve = read_curve(out_dir)
-    assert list(curve[0]) == ["step", "return_mean", "return_std", "wall_seconds"]
+    assert list(curve[0]) == ["step", "return_mean", "return_std"]  # no timings: the bytes are the run's
     assert [row["step"] for row in curve] == [100, 200]
     assert curve[-1]["return_mean"] == pytest.approx(report.return_mean)
     assert all(np.isfinite(row["return_mean"]) and row["return_mean"] < 0 for row in curve)  # Reacher costs
-    assert curve[0]["wall_seconds"] <= curve[1]["wall_seconds"]
 
     assert report.steps == 200 and report.resumed_from_step == 0 and report.env_id == ENV
-    assert report.train_seconds > 0
-    assert set(report.to_dict()) == {"env_id", "steps", "return_mean", "return_std",
-                                     "train_seconds", "resumed_from_step"}
+    assert set(report.to_dict()) == {"env_id", "steps", "return_mean", "return_std", "resumed_from_step"}
 
 
 def test_loaded_expert_reproduces_final_evaluation(fresh_run):
@@ -106,31 +114,79 @@ def test_stochastic_policy_is_seeded_and_in_bounds(fresh_run):
     np.testing.assert_allclose(single, first[0], rtol=1e-5, atol=1e-6)
 
 
-def test_resumes_after_a_kill(tmp_path):
-    # A first session that stops at 100 steps stands in for a stage killed there.
-    first = train(tmp_path, 100, checkpoint_every=100)
-    assert first.resumed_from_step == 0
-    second = train(tmp_path, 200, checkpoint_every=100, progress=True)  # the bar path too
-    assert second.resumed_from_step == 100 and second.steps == 200
-    assert [row["step"] for row in read_curve(tmp_path)] == [100, 200]
-    assert second.train_seconds > first.train_seconds
-    state = json.loads((tmp_path / "checkpoint" / "state.json").read_text())
-    assert state["steps"] == 200 and len(state["curve"]) == 2
+def digests(folder: Path) -> dict[str, str]:
+    import hashlib
+
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in folder.iterdir() if p.is_file()}
 
 
-def test_other_settings_start_over(tmp_path):
-    train(tmp_path, 100)
-    with pytest.warns(UserWarning, match="another seed"):
-        report = train(tmp_path, 100, seed=1)
-    assert report.resumed_from_step == 0
-    assert [row["step"] for row in read_curve(tmp_path)] == [100]  # the old curve is replaced
+def test_a_killed_run_resumes_to_the_same_bytes(tmp_path, fresh_run, monkeypatch):
+    """Killed after the step-100 checkpoint, mid-way to 200: the resumed expert is byte-identical."""
+    from stable_baselines3 import SAC
+
+    reference, _ = fresh_run
+    learn, calls = SAC.learn, []
+
+    def killed_in_the_second_chunk(self, *args, **kwargs):
+        calls.append(1)
+        if len(calls) == 2:
+            learn(self, 50, reset_num_timesteps=False)  # some progress that is lost
+            raise KeyboardInterrupt
+        return learn(self, *args, **kwargs)
+
+    monkeypatch.setattr(SAC, "learn", killed_in_the_second_chunk)
+    with pytest.raises(KeyboardInterrupt):
+        train(tmp_path, 200)
+    monkeypatch.setattr(SAC, "learn", learn)
+    assert not (tmp_path / "expert.zip").exists()
+    resumed = train(tmp_path, 200, progress=True)  # the bar path too
+    assert resumed.resumed_from_step == 100 and resumed.steps == 200
+    assert digests(tmp_path) == digests(reference)  # expert.zip, its hash, the curve
 
 
-def test_same_seed_same_result(tmp_path, fresh_run):
-    _, reference = fresh_run
+def test_a_rerun_gives_the_same_bytes(tmp_path, fresh_run):
+    reference, report = fresh_run
     again = train(tmp_path, 200)
-    assert again.return_mean == reference.return_mean
-    assert again.return_std == reference.return_std
+    assert again.return_mean == report.return_mean and digests(tmp_path) == digests(reference)
+
+
+def test_other_settings_keep_their_own_checkpoints(tmp_path, fresh_run):
+    """A profile switch and back: the first settings' run is published again, not retrained."""
+    reference, _ = fresh_run
+    train(tmp_path, 100, seed=1)
+    assert len(list((tmp_path / "checkpoint").iterdir())) == 1
+    back = train(tmp_path, 100)  # seed 0: a folder of its own
+    assert back.resumed_from_step == 0 and len(list((tmp_path / "checkpoint").iterdir())) == 2
+    longer = train(tmp_path, 200)  # goes on from seed 0's step-100 checkpoint
+    assert longer.resumed_from_step == 100 and digests(tmp_path) == digests(reference)
+    shorter = train(tmp_path, 100)  # its finished run is kept: published, not retrained
+    assert shorter.resumed_from_step == 100
+    assert [row["step"] for row in read_curve(tmp_path)] == [100]
+
+
+def test_training_never_resets_to_an_evaluation_initial_state(tmp_path, monkeypatch):
+    """Every reset seed of the training env lies outside the evaluation and validation ranges."""
+    import gymnasium as gym
+
+    import cdpc.experts as experts
+    from cdpc.envs import make_env
+    from cdpc.evaluate import EVALUATION_SEED, VALIDATION_SEED
+
+    seeds = []
+
+    class RecordResets(gym.Wrapper):
+        def reset(self, *, seed=None, options=None):
+            seeds.append(seed)
+            return self.env.reset(seed=seed, options=options)
+
+    monkeypatch.setattr(experts, "make_env", lambda env_id, **kwargs: RecordResets(make_env(env_id, **kwargs)))
+    train(tmp_path, 200)
+    training = [s for s in seeds if s is not None and s >= experts.TRAINING_RESET_SEED_BASE]
+    assert training == [experts.training_reset_seed(0, 0), experts.training_reset_seed(0, 100)]
+    protocol = {*range(EVALUATION_SEED, EVALUATION_SEED + 10_000), *range(VALIDATION_SEED, VALIDATION_SEED + 10_000)}
+    given = {s for s in seeds if s is not None}
+    assert not given & protocol, sorted(given & protocol)
+    assert given - set(training) == {experts.EVAL_SEED_OFFSET + i for i in range(2)}  # the curve's episodes
 
 
 def test_bad_arguments_fail_before_training(tmp_path):
@@ -149,37 +205,31 @@ def test_bad_arguments_fail_before_training(tmp_path):
 
 def test_corrupt_checkpoint_is_named(tmp_path):
     train(tmp_path, 100)
-    model_file = tmp_path / "checkpoint" / "model_100.zip"
-    model_file.write_bytes(model_file.read_bytes()[:100])  # truncated, as by a full disk
+    ckpt = only_checkpoint(tmp_path)
+    model_file = ckpt / "model_100.zip"
+    data = bytearray(model_file.read_bytes())
+    data[len(data) // 2] ^= 0xFF  # one flipped byte: caught by the content hash
+    model_file.write_bytes(bytes(data))
     with pytest.raises(RuntimeError, match="model_100.zip.*Delete the folder"):
         train(tmp_path, 200)
-    (tmp_path / "checkpoint" / "state.json").write_text("{not json")
+    (ckpt / "state.json").write_text("{not json")
     with pytest.raises(RuntimeError, match="state.json"):
         train(tmp_path, 200)
 
 
-def test_checkpoint_ahead_of_total_steps_is_an_error(tmp_path):
+def test_checkpoint_ahead_of_total_steps_starts_over(tmp_path):
     train(tmp_path, 200)
-    with pytest.raises(ValueError, match="more than total_steps"):
-        train(tmp_path, 100)
+    shutil.rmtree(only_checkpoint(tmp_path) / "finished")
+    report = train(tmp_path, 100)
+    assert report.resumed_from_step == 0 and [row["step"] for row in read_curve(tmp_path)] == [100]
 
 
 def test_load_expert_missing_or_corrupt(tmp_path):
     with pytest.raises(FileNotFoundError, match="expert.zip"):
         load_expert(tmp_path / "expert.zip")
     (tmp_path / "expert.zip").write_bytes(b"PK\x03\x04 truncated")
-    with pytest.raises(RuntimeError, match="expert.zip"):
+    with pytest.raises(RuntimeError, match="expert.zip"):  # no recorded hash
         load_expert(tmp_path / "expert.zip")
-
-
-def test_resumed_run_is_reproducible(tmp_path):
-    import shutil
-
-    train(tmp_path / "a", 100)
-    shutil.copytree(tmp_path / "a", tmp_path / "b")
-    first, second = train(tmp_path / "a", 200), train(tmp_path / "b", 200)
-    assert first.resumed_from_step == second.resumed_from_step == 100
-    assert first.return_mean == second.return_mean
 
 
 def test_rerun_after_completion_only_rewrites_expert(tmp_path):
@@ -198,7 +248,7 @@ def test_checkpoint_keeps_only_filled_buffer_rows(tmp_path):
     from cdpc.experts import _load_checkpoint
 
     train(tmp_path, 100)
-    ckpt = tmp_path / "checkpoint"
+    ckpt = only_checkpoint(tmp_path)
     assert (ckpt / "replay_buffer_100.pkl").stat().st_size < 100_000  # 100 rows, not 2000
     state = json.loads((ckpt / "state.json").read_text())
     model = _load_checkpoint(ckpt, state, make_env(ENV), "cpu")

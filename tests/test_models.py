@@ -11,6 +11,7 @@ import pytest
 import torch
 
 from cdpc.data import TargetDataset, collect_episodes
+from cdpc.io import CorruptFileError, write_bytes_verified
 from cdpc.models import (
     BCPolicy,
     EnsembleDynamics,
@@ -153,7 +154,7 @@ def test_the_same_weights_save_to_the_same_bytes(tmp_path):
         optimizer = torch.optim.Adam(model.parameters())
         write_state(tmp_path / run, {"seed": 0}, modules={"dynamics": model}, optimizers={"optimizer": optimizer},
                     generator=torch.Generator().manual_seed(0), log=[], step=0)
-        states.append(next((tmp_path / run).iterdir()).read_bytes())
+        states.append((tmp_path / run / "training_state.pt").read_bytes())
     assert states[0] == states[1]
 
 
@@ -161,9 +162,12 @@ def test_load_rejects_wrong_class_and_corrupt_file(tmp_path):
     StateEncoder(2, 3).save(tmp_path / "encoder.pt")
     with pytest.raises(ValueError, match="holds a StateEncoder, expected a StateDecoder"):
         StateDecoder.load(tmp_path / "encoder.pt")
-    (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
+    write_bytes_verified(tmp_path / "junk.pt", b"not a checkpoint")  # its hash recorded: torch.load runs
     with pytest.raises(ValueError, match="junk.pt is not a readable StateDecoder checkpoint"):
         StateDecoder.load(tmp_path / "junk.pt")
+    (tmp_path / "unhashed.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(CorruptFileError, match="unhashed.pt: no SHA-256 was recorded"):
+        StateDecoder.load(tmp_path / "unhashed.pt")
     with pytest.raises(FileNotFoundError):
         StateDecoder.load(tmp_path / "missing.pt")
 

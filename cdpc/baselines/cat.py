@@ -36,7 +36,8 @@ Layout of `out_dir`:
   state_encoder.pt                     the final G as an `MLPMap` checkpoint ([..., d_tar] → [..., d_src])
   training_log.csv                     one row a PPO rollout: timesteps, return_mean (episodes
                                        finished in that rollout), episodes, window_return_mean
-                                       (SB3's ep_info_buffer, last 100 episodes), wall_seconds
+                                       (SB3's ep_info_buffer, last 100 episodes); no timings,
+                                       so a rerun writes the same bytes
   checkpoints/state_encoder_XXXXXXX.pt G at timestep 0 and every checkpoint_every (and the last)
   checkpoints/resume/                  resume.json → ppo_<t>.zip + state_<t>.pkl (RNGs, env state, log)
 
@@ -57,7 +58,6 @@ import hashlib
 import json
 import pickle
 import random
-import time
 import warnings
 from contextlib import nullcontext
 from dataclasses import asdict, dataclass, fields
@@ -80,7 +80,8 @@ from torch import nn
 from tqdm import tqdm
 
 from cdpc.envs import make_env
-from cdpc.io import atomic_path, write_json, write_text
+from cdpc.experts import sb3_zip_bytes
+from cdpc.io import atomic_path, write_bytes_verified, write_json, write_text
 from cdpc.models.normalizer import Normalizer
 from cdpc.models.state_map import MLPMap
 from cdpc.threads import torch_threads
@@ -91,7 +92,7 @@ LOG_FILE = "training_log.csv"
 CHECKPOINT_DIR = "checkpoints"
 RESUME_DIR = "resume"
 RESUME_FILE = "resume.json"
-LOG_COLUMNS = ("timesteps", "return_mean", "episodes", "window_return_mean", "wall_seconds")
+LOG_COLUMNS = ("timesteps", "return_mean", "episodes", "window_return_mean")
 # the random-action rollout for G's input statistics is reset with seeds away from PPO's
 NORMALIZER_SEED_OFFSET = 2_000_029
 # PPO's training episodes are reset from seed + this: SB3 would reset the first one with the
@@ -476,9 +477,9 @@ def _write_log(path: Path, rows: list[dict]) -> pd.DataFrame:
 class _Progress(BaseCallback):
     """A tqdm bar by env step, and one log row per rollout (episodes finished in it)."""
 
-    def __init__(self, bar, rows: list[dict], seconds: Callable[[], float]):
+    def __init__(self, bar, rows: list[dict]):
         super().__init__()
-        self.bar, self.rows, self.seconds = bar, rows, seconds
+        self.bar, self.rows = bar, rows
         self.returns: list[float] = []
 
     def _on_rollout_start(self) -> None:
@@ -496,8 +497,7 @@ class _Progress(BaseCallback):
         self.rows.append({"timesteps": int(self.model.num_timesteps),
                           "return_mean": float(np.mean(self.returns)) if self.returns else float("nan"),
                           "episodes": len(self.returns),
-                          "window_return_mean": float(np.mean(window)) if window else float("nan"),
-                          "wall_seconds": round(self.seconds(), 3)})
+                          "window_return_mean": float(np.mean(window)) if window else float("nan")})
 
 
 def _normalizer_stats(target_id: str, steps: int, seed: int, env_kwargs: dict) -> dict | None:
@@ -610,22 +610,17 @@ def train_cat(target_id: str, source_expert_path: str | Path, settings: CATSetti
                                    "source_stats": source_stats, "log_std_init": float(settings.log_std_init)})
                 model.policy.source_actor.load_state_dict(actor_state)
                 venv.seed(training_reset_seed(seed))  # replaces the reset PPO queued with `seed`
-                resumed_from, rows, earlier_seconds = 0, [], 0.0
+                resumed_from, rows = 0, []
             else:
                 model = _load_resume(resume_dir, state, venv, device)
                 resumed_from, rows = int(state["timesteps"]), state["extra"]["rows"]
-                earlier_seconds = float(state["extra"]["seconds"])
                 if progress:
                     print(f"[cat] {target_id}: resuming from timestep {resumed_from} of {resume_dir}")
             model.set_logger(Logger(folder=None, output_formats=[]))
-            start = time.perf_counter()
-
-            def seconds() -> float:
-                return earlier_seconds + time.perf_counter() - start
 
             def checkpoint(steps: int) -> None:
                 state_encoder_of(model).save(checkpoint_path(out_dir, steps))
-                _write_resume(resume_dir, model, venv, steps, identity, {"rows": rows, "seconds": seconds()})
+                _write_resume(resume_dir, model, venv, steps, identity, {"rows": json.loads(json.dumps(rows))})
                 _write_log(out_dir / LOG_FILE, rows)
 
             if state is None:
@@ -633,21 +628,19 @@ def train_cat(target_id: str, source_expert_path: str | Path, settings: CATSetti
             steps = int(model.num_timesteps)
             with tqdm(total=total, initial=steps, disable=not progress, unit="step", desc=f"CAT {target_id}",
                       dynamic_ncols=True) as bar:
-                callback = _Progress(bar, rows, seconds)
+                callback = _Progress(bar, rows)
                 while steps < total:
                     target = min((steps // settings.checkpoint_every + 1) * settings.checkpoint_every, total)
                     model.learn(target - steps, reset_num_timesteps=False, callback=callback, progress_bar=False)
                     steps = int(model.num_timesteps)
                     if steps % settings.checkpoint_every == 0 or steps >= total:
                         checkpoint(steps)
-            with atomic_path(out_dir / PPO_FILE) as tmp:
-                model.save(tmp)
+            write_bytes_verified(out_dir / PPO_FILE, sb3_zip_bytes(model))
             encoder = state_encoder_of(model)
             encoder.save(out_dir / ENCODER_FILE)
             log = _write_log(out_dir / LOG_FILE, rows)
             write_json(out_dir / "cat.json", {**identity, "source_expert": str(source_expert_path),
-                                              "ppo_timesteps": steps, "interactions": steps + settings.normalizer_steps,
-                                              "train_seconds": seconds()})
+                                              "ppo_timesteps": steps, "interactions": steps + settings.normalizer_steps})
             return CATResult(model=model, state_encoder=encoder, interactions=steps + settings.normalizer_steps,
                              log=log, resumed_from=resumed_from)
     finally:
@@ -673,8 +666,7 @@ def _write_resume(resume_dir: Path, model: PPO, venv: DummyVecEnv, steps: int, i
     """PPO + RNGs + env state at `steps`; resume.json (atomic, last) says which files belong together."""
     resume_dir.mkdir(parents=True, exist_ok=True)
     ppo_file, state_file = f"ppo_{steps:07d}.zip", f"state_{steps:07d}.pkl"
-    with atomic_path(resume_dir / ppo_file) as tmp:
-        model.save(tmp)
+    write_bytes_verified(resume_dir / ppo_file, sb3_zip_bytes(model))
     payload = {**extra, "rng": _rng_state(), "env": _env_state(venv)}
     with atomic_path(resume_dir / state_file) as tmp:
         with open(tmp, "wb") as handle:

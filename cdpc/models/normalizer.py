@@ -15,7 +15,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from cdpc.io import write_torch
+from cdpc.io import CorruptFileError, load_torch, write_torch
 
 CHECKPOINT_FORMAT = "cdpc-model-v1"
 
@@ -104,7 +104,8 @@ class Checkpointed(nn.Module):
         return next(self.buffers()).device
 
     def save(self, path: str | os.PathLike) -> None:
-        """Write atomically: a reader sees the old checkpoint or the new one, never a torn one."""
+        """Write atomically (a reader sees the old checkpoint or the new one, never a torn one), byte-stable,
+        with its SHA-256 in `<path>.sha256` (cdpc.io.write_torch)."""
         payload = {
             "format": CHECKPOINT_FORMAT,
             "class": type(self).__name__,
@@ -115,11 +116,14 @@ class Checkpointed(nn.Module):
 
     @classmethod
     def load(cls, path: str | os.PathLike, device: str | torch.device = "cpu"):
+        """Read a checkpoint `save` wrote; CorruptFileError if its bytes fail their recorded SHA-256."""
         if not os.path.exists(path):
             raise FileNotFoundError(f"no {cls.__name__} checkpoint at {path}")
         try:
-            payload = torch.load(path, map_location="cpu", weights_only=True)
-        except Exception as error:  # torch raises many kinds for a corrupt file
+            payload = load_torch(path, map_location="cpu", weights_only=True)
+        except CorruptFileError:
+            raise
+        except Exception as error:  # torch raises many kinds for an unreadable file
             raise ValueError(f"{path} is not a readable {cls.__name__} checkpoint: {error}") from error
         if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
             raise ValueError(f"{path} is not a {CHECKPOINT_FORMAT} checkpoint")

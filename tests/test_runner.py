@@ -1,0 +1,166 @@
+"""The stage runner keeps outputs safe: bad params, failed and killed runs leave the last good ones.
+
+The end-to-end cases run the gridworld stage (the cheapest notebook, ~10 s at this size) in a
+copy of the project, with a cell planted in the copy's notebook to make it fail or hang after
+it has rewritten some of its outputs.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from cdpc import stage
+from cdpc.stage import GuardedOutputs
+
+TINY = {"gridworld": {"n_inits": 2, "steps": 20}}
+
+
+def snapshot(root: Path, folders=("metrics", "figures", "data")) -> dict[str, str]:
+    """Every file under `folders` with its SHA-256 (not the failed runs' notebooks, kept to read)."""
+    files = {}
+    for folder in folders:
+        for path in sorted((root / folder).rglob("*")):
+            if path.is_file() and not path.name.endswith(".partial.ipynb"):
+                files[str(path.relative_to(root))] = hashlib.sha256(path.read_bytes()).hexdigest()
+    return files
+
+
+def plant(project: Path, code: str) -> None:
+    """Append a cell to the copy's gridworld notebook, after everything it writes."""
+    notebook = project / "notebooks" / "gridworld.py"
+    notebook.write_text(notebook.read_text() + f"\n# %%\n{code}\n")
+
+
+@pytest.fixture
+def gridworld_done(project_copy):
+    """A project copy whose gridworld stage has run once: (project, its outputs' snapshot)."""
+    project = project_copy(profile="smoke", overrides=TINY)
+    stage.run("gridworld", root=project)
+    return project, snapshot(project)
+
+
+def test_every_output_is_persist_so_dvc_never_deletes_one():
+    """DVC deletes non-persist outputs before the command, i.e. before any validation."""
+    import yaml
+
+    from conftest import ROOT
+
+    for name, spec in yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"].items():
+        body = spec.get("do", spec)
+        for kind in ("outs", "metrics", "plots"):
+            for out in body.get(kind, []):
+                assert isinstance(out, dict), f"{name}: {out} is not persist"
+                (options,) = out.values()
+                assert options.get("persist") is True, f"{name}: {out} is not persist"
+
+
+def test_a_failed_run_leaves_the_last_outputs(gridworld_done):
+    project, before = gridworld_done
+    plant(project, "raise RuntimeError('planted failure')")
+    with pytest.raises(stage.StageError) as failure:
+        stage.run("gridworld", root=project)
+    message = str(failure.value)
+    assert "\n" not in message and "RuntimeError: planted failure" in message and "cell" in message
+    assert snapshot(project) == before  # the figures it rewrote are the old ones again
+    assert not (project / ".cdpc" / "backup").exists() or not any((project / ".cdpc" / "backup").iterdir())
+
+
+def test_a_bad_param_touches_nothing(gridworld_done):
+    project, before = gridworld_done
+    text = (project / "params.yaml").read_text()
+    (project / "params.yaml").write_text(text.replace("lr: 0.05", "lr: .inf"))
+    result = subprocess.run([sys.executable, "-m", "cdpc.stage", "gridworld"], cwd=project, capture_output=True,
+                            text=True)
+    assert result.returncode == 2
+    assert result.stderr.strip().count("\n") == 0 and "gridworld.lr" in result.stderr
+    assert snapshot(project) == before
+
+
+def _wait_for(path: Path, timeout: float = 120.0) -> str:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if path.exists() and path.read_text().strip():
+            return path.read_text().strip()
+        time.sleep(0.2)
+    raise AssertionError(f"{path} never appeared")
+
+
+def _gone(pid: int, timeout: float = 15.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return True
+        time.sleep(0.2)
+    return False
+
+
+@pytest.mark.parametrize("how", [signal.SIGTERM, signal.SIGKILL])
+def test_a_killed_runner_takes_the_kernel_with_it(gridworld_done, how):
+    """The kernel (in a session of its own) stops with the runner; the outputs come back."""
+    project, before = gridworld_done
+    marker = project / "kernel.pid"
+    plant(project, f"import os, time\nopen({str(marker)!r}, 'w').write(str(os.getpid()))\ntime.sleep(600)")
+    runner = subprocess.Popen([sys.executable, "-m", "cdpc.stage", "gridworld"], cwd=project,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    kernel = int(_wait_for(marker))
+    runner.send_signal(how)
+    _, stderr = runner.communicate(timeout=60)
+    assert _gone(kernel), "the kernel outlived its runner"
+    if how == signal.SIGTERM:  # rolled back at once, with one line
+        assert runner.returncode == 2 and "stopped by SIGTERM" in stderr.strip().splitlines()[-1]
+        assert snapshot(project) == before
+    else:  # rolled back by the next run, before it starts
+        assert (project / ".cdpc" / "backup" / "gridworld").is_dir()
+        (project / "notebooks" / "gridworld.py").write_text(
+            (project / "notebooks" / "gridworld.py").read_text().split("\n# %%\nimport os, time")[0])
+        outputs = GuardedOutputs(project, "gridworld", stage.stage_outputs(project, "gridworld"), resumable=False)
+        outputs.begin()
+        outputs.roll_back()  # begin restored the killed run's backup first; this leaves that state
+        assert snapshot(project) == before
+
+
+def test_guarded_outputs_keep_a_resumable_runs_progress(tmp_path):
+    out, metric = tmp_path / "data" / "decoder", tmp_path / "metrics" / "decoder.json"
+    out.mkdir(parents=True)
+    metric.parent.mkdir()
+    (out / "step_1.pt").write_text("good run")
+    metric.write_text("good")
+    outputs = GuardedOutputs(tmp_path, "decoder@x", [out, metric], resumable=True)
+
+    outputs.begin()  # a resumable run starts from its last outputs
+    assert (out / "step_1.pt").read_text() == "good run"
+    (out / "step_2.pt").write_text("progress")
+    (out / ".cdpc-tmp-step_3.pt.abcd1234").write_text("torn")  # a write the kill interrupted
+    outputs.roll_back()  # the run failed: last good outputs back, its progress aside
+    assert sorted(p.name for p in out.iterdir()) == ["step_1.pt"] and metric.read_text() == "good"
+
+    outputs.begin()  # the next run goes on from the failed run's progress, without its torn file
+    assert sorted(p.name for p in out.iterdir()) == ["step_1.pt", "step_2.pt"]
+    (out / "step_3.pt").write_text("done")
+    metric.write_text("new")
+    outputs.commit()
+    assert sorted(p.name for p in out.iterdir()) == ["step_1.pt", "step_2.pt", "step_3.pt"]
+    assert not (tmp_path / ".cdpc" / "partial" / "decoder@x").exists()
+
+
+def test_guarded_outputs_start_a_plain_stage_from_nothing(tmp_path):
+    out = tmp_path / "figures" / "grid"
+    out.mkdir(parents=True)
+    (out / "stale.png").write_text("from an older run")
+    outputs = GuardedOutputs(tmp_path, "grid", [out], resumable=False)
+    outputs.begin()
+    assert not out.exists()  # as DVC would give it: no stale file enters the new outputs
+    out.mkdir()
+    (out / "new.png").write_text("new")
+    outputs.commit()
+    assert sorted(p.name for p in out.iterdir()) == ["new.png"]
