@@ -8,8 +8,7 @@ stages:
     cmd: python -m cdpc.stage gridworld
     deps:
       - notebooks/gridworld.py
-      - cdpc/gridworld.py
-      - cdpc/plots.py
+      - cdpc                 # the whole library: see tests/test_code_deps.py
     params:
       - gridworld
     outs:
@@ -35,8 +34,7 @@ stages:
       cmd: python -m cdpc.stage expert_source ${key}
       deps:
         - notebooks/expert.py
-        - cdpc/experts.py
-        - cdpc/envs
+        - cdpc                 # the whole library: see tests/test_code_deps.py
       params:
         - experts.seed
         - experts.eval_every
@@ -69,8 +67,7 @@ stages:
       cmd: python -m cdpc.stage expert_target ${key}
       deps:
         - notebooks/expert.py
-        - cdpc/experts.py
-        - cdpc/envs
+        - cdpc                 # the whole library: see tests/test_code_deps.py
       params:
         - experts.seed
         - experts.eval_every
@@ -103,7 +100,7 @@ stages:
       cmd: python -m cdpc.stage data_target ${key}
       deps:
         - notebooks/target_data.py
-        - cdpc/data
+        - cdpc                 # the whole library: see tests/test_code_deps.py
         - data/experts/${key}/expert.zip
       params:
         - data.seed
@@ -127,7 +124,7 @@ stages:
       cmd: python -m cdpc.stage data_source ${key}
       deps:
         - notebooks/source_data.py
-        - cdpc/data
+        - cdpc                 # the whole library: see tests/test_code_deps.py
         - data/experts/${key}/expert.zip
       params:
         - data.seed
@@ -153,8 +150,7 @@ stages:
     cmd: python -m cdpc.stage models ${item.task}/${item.seed}
     deps:
       - notebooks/target_models.py
-      - cdpc/models
-      - cdpc/data/ranking.py
+      - cdpc                 # the whole library: see tests/test_code_deps.py
       - data/target
       - data/source
     params:
@@ -178,12 +174,7 @@ stages:
     cmd: python -m cdpc.stage decoder ${item.task}/${item.seed}/${item.variant}
     deps:
       - notebooks/decoder.py
-      - cdpc/decoder_training.py
-      - cdpc/resume.py
-      - cdpc/losses.py
-      - cdpc/models
-      - cdpc/envs/simulate.py
-      - cdpc/experts.py
+      - cdpc                 # the whole library: see tests/test_code_deps.py
       - data/target
       - data/source
       - data/experts
@@ -207,13 +198,7 @@ stages:
     cmd: python -m cdpc.stage evaluate ${item.task}/${item.seed}
     deps:
       - notebooks/evaluate.py
-      - cdpc/protocol.py
-      - cdpc/decoder_training.py
-      - cdpc/evaluate.py
-      - cdpc/mpc.py
-      - cdpc/imagination.py
-      - cdpc/models
-      - cdpc/experts.py
+      - cdpc                 # the whole library: see tests/test_code_deps.py
       - data/experts
       - data/target
       - data/cdpc/${item.task}/seed${item.seed}/models
@@ -251,15 +236,7 @@ stages:
     cmd: python -m cdpc.stage baselines ${item.task}/${item.seed}
     deps:
       - notebooks/baselines.py
-      - cdpc/baselines/__init__.py
-      - cdpc/baselines/bc_top.py
-      - cdpc/baselines/offline_sac.py
-      - cdpc/baselines/reward_model.py
-      - cdpc/baselines/sac_off_tr.py
-      - cdpc/models
-      - cdpc/evaluate.py
-      - cdpc/experts.py
-      - cdpc/data/ranking.py
+      - cdpc                 # the whole library: see tests/test_code_deps.py
       - data/target
     params:
       - baselines
@@ -286,16 +263,7 @@ stages:
     cmd: python -m cdpc.stage dcc ${item.task}/${item.seed}
     deps: &correspondence_deps
       - notebooks/correspondence.py
-      - cdpc/baselines/correspondence.py
-      - cdpc/baselines/dcc.py
-      - cdpc/baselines/cmd.py
-      - cdpc/resume.py
-      - cdpc/protocol.py
-      - cdpc/decoder_training.py
-      - cdpc/evaluate.py
-      - cdpc/mpc.py
-      - cdpc/imagination.py
-      - cdpc/models
+      - cdpc                 # the whole library: see tests/test_code_deps.py
       - data/experts
       - data/source
       - data/target
@@ -366,14 +334,7 @@ stages:
     cmd: python -m cdpc.stage dcc_check
     deps:
       - notebooks/dcc_check.py
-      - cdpc/baselines/correspondence.py
-      - cdpc/baselines/dcc.py
-      - cdpc/baselines/cmd.py
-      - cdpc/baselines/permuted.py
-      - cdpc/resume.py
-      - cdpc/models
-      - cdpc/data/collect.py
-      - cdpc/plots.py
+      - cdpc                 # the whole library: see tests/test_code_deps.py
       - data/experts/Reacher-obsreward-v0
     params:
       - dcc_check
@@ -399,13 +360,7 @@ stages:
     cmd: python -m cdpc.stage cat_tr ${item.task}/${item.seed}
     deps:
       - notebooks/cat_tr.py
-      - cdpc/baselines/cat.py
-      - cdpc/protocol.py
-      - cdpc/decoder_training.py
-      - cdpc/evaluate.py
-      - cdpc/mpc.py
-      - cdpc/imagination.py
-      - cdpc/models
+      - cdpc                 # the whole library: see tests/test_code_deps.py
       - data/experts
       - data/source
       - data/target
@@ -445,12 +400,7 @@ stages:
     cmd: python -m cdpc.stage naive ${item.task}/${item.seed}
     deps:
       - notebooks/naive_cdpc.py
-      - cdpc/baselines/naive.py
-      - cdpc/baselines/reward_model.py
-      - cdpc/resume.py
-      - cdpc/models
-      - cdpc/evaluate.py
-      - cdpc/experts.py
+      - cdpc                 # the whole library: see tests/test_code_deps.py
       - data/source
       - data/experts
       - data/cdpc/${item.task}/seed${item.seed}/decoder_cdpc
@@ -487,7 +437,7 @@ stages:
       cmd: python -m cdpc.stage cdpc_figures ${item}
       deps:
         - notebooks/cdpc_figures.py
-        - cdpc/plots.py
+        - cdpc                 # the whole library: see tests/test_code_deps.py
         - metrics/cdpc/${item}
       params:
         - study.seeds

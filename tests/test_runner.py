@@ -164,3 +164,57 @@ def test_guarded_outputs_start_a_plain_stage_from_nothing(tmp_path):
     (out / "new.png").write_text("new")
     outputs.commit()
     assert sorted(p.name for p in out.iterdir()) == ["new.png"]
+
+
+def _git_project(project: Path) -> Path:
+    env = {**os.environ, "GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@t", "GIT_COMMITTER_NAME": "t",
+           "GIT_COMMITTER_EMAIL": "t@t"}
+    for cmd in (["git", "init", "-q"], ["git", "add", "-A"], ["git", "commit", "-qm", "init"]):
+        subprocess.run(cmd, cwd=project, check=True, env=env)
+    return project
+
+
+def _dvc_repro(project: Path, *targets: str) -> subprocess.CompletedProcess:
+    path = f"{os.path.dirname(sys.executable)}{os.pathsep}{os.environ['PATH']}"
+    return subprocess.run([sys.executable, "-m", "dvc", "repro", *targets], cwd=project, capture_output=True,
+                          text=True, env={**os.environ, "PATH": path})
+
+
+def test_plain_dvc_repro_with_a_bad_param_deletes_nothing(project_copy):
+    """The issue's case: `data.expert_ratio: 1.5`, then `dvc repro data_target@…`, lost the dataset."""
+    project = _git_project(project_copy(profile="smoke", overrides=TINY))
+    outputs = stage.stage_outputs(project, "data_target@Reacher-3joints-v0")
+    expert = project / "data" / "experts" / "Reacher-3joints-v0" / "expert.zip"
+    # Stand-ins for the stage's input expert and for the outputs of its last good run.
+    for path in [expert, *(p if p.suffix else p / "episodes" / "data" for p in outputs)]:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text("from the last good run")
+    before = snapshot(project, folders=("data", "metrics"))
+    text = (project / "params.yaml").read_text()
+    (project / "params.yaml").write_text(text.replace("expert_ratio: 0.2", "expert_ratio: 1.5", 1))
+    result = _dvc_repro(project, "--single-item", "data_target@Reacher-3joints-v0")
+    assert result.returncode != 0
+    errors = [line for line in result.stderr.splitlines() if line.startswith("error:")]
+    assert len(errors) == 1 and "data.expert_ratio = 1.5" in errors[0], result.stderr
+    assert snapshot(project, folders=("data", "metrics")) == before
+
+
+def test_a_profile_round_trip_republishes_the_expert(project_copy):
+    """smoke -> other SAC settings -> smoke: the last run publishes smoke's finished expert again."""
+    import yaml
+
+    project = project_copy(profile="smoke")
+    expert_stage = ("expert_target", "Reacher-3joints-v0")
+    stage.run(*expert_stage, root=project)
+    smoke = snapshot(project, folders=("data/experts", "metrics/experts"))
+    params = yaml.safe_load((project / "params.yaml").read_text())
+    original = (project / "params.yaml").read_text()
+    params["experts"]["sac"]["batch_size"] = 64
+    (project / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    stage.run(*expert_stage, root=project)
+    assert snapshot(project, folders=("data/experts", "metrics/experts")) != smoke
+    (project / "params.yaml").write_text(original)
+    executed = stage.run(*expert_stage, root=project)
+    assert snapshot(project, folders=("data/experts", "metrics/experts")) == smoke
+    assert "resumed_from_step=300" in executed.read_text()  # published from its finished run: no training
+    assert len(list((project / ".cdpc" / "work" / "experts" / "Reacher-3joints-v0").iterdir())) == 2
