@@ -43,7 +43,7 @@ stages:
         - experts.sac
         - experts.source_steps.${key}
       outs:
-        - data/experts/${key}:       # persist: a killed run resumes from its checkpoint
+        - data/experts/${key}:       # checkpoints live in .cdpc/work (see cdpc/experts.py)
             persist: true
         - data/notebooks/expert_source/${key}.ipynb:
             persist: true
@@ -76,7 +76,7 @@ stages:
         - experts.sac
         - experts.target_steps.${key}
       outs:
-        - data/experts/${key}:       # persist: a killed run resumes from its checkpoint
+        - data/experts/${key}:       # checkpoints live in .cdpc/work (see cdpc/experts.py)
             persist: true
         - data/notebooks/expert_target/${key}.ipynb:
             persist: true
@@ -139,10 +139,24 @@ stages:
       metrics:
         - metrics/data/${key}.json:
             cache: false
-
-  # ---- CDPC (issue 5): per task and learning seed. The stages below depend on the whole
-  # data/target, data/source and data/experts folders: DVC cannot map a task to its env keys.
             persist: true
+
+  task_inputs:        # each task's own copy of its two experts and datasets: its stages' only inputs
+    foreach: ${study.tasks}
+    do:
+      cmd: python -m cdpc.study inputs ${key}
+      deps:
+        - cdpc                 # the whole library: see tests/test_code_deps.py
+        - data/experts/${item.source}/expert.zip
+        - data/experts/${item.target}/expert.zip
+        - data/target/${item.target}
+        - data/source/${item.source}
+      outs:
+        - data/tasks/${key}:
+            persist: true
+
+  # ---- CDPC: per task and learning seed. Each stage reads its task's inputs from
+  # data/tasks/TASK (stage task_inputs), so it depends on its own task's files only.
   models:             # target dynamics, BC policy, learned source dynamics
     matrix:
       task: ${study.tasks}
@@ -151,8 +165,7 @@ stages:
     deps:
       - notebooks/target_models.py
       - cdpc                 # the whole library: see tests/test_code_deps.py
-      - data/target
-      - data/source
+      - data/tasks/${item.task}     # its experts and datasets, and no other task's
     params:
       - target_models
       - decoder.dcc_form
@@ -175,9 +188,7 @@ stages:
     deps:
       - notebooks/decoder.py
       - cdpc                 # the whole library: see tests/test_code_deps.py
-      - data/target
-      - data/source
-      - data/experts
+      - data/tasks/${item.task}     # its experts and datasets, and no other task's
       - data/cdpc/${item.task}/seed${item.seed}/models
     params:
       - decoder
@@ -199,8 +210,7 @@ stages:
     deps:
       - notebooks/evaluate.py
       - cdpc                 # the whole library: see tests/test_code_deps.py
-      - data/experts
-      - data/target
+      - data/tasks/${item.task}     # its experts and datasets, and no other task's
       - data/cdpc/${item.task}/seed${item.seed}/models
       - data/cdpc/${item.task}/seed${item.seed}/decoder_cdpc
       - data/cdpc/${item.task}/seed${item.seed}/decoder_no_pref
@@ -237,7 +247,7 @@ stages:
     deps:
       - notebooks/baselines.py
       - cdpc                 # the whole library: see tests/test_code_deps.py
-      - data/target
+      - data/tasks/${item.task}     # its experts and datasets, and no other task's
     params:
       - baselines
       - experts.sac
@@ -264,9 +274,7 @@ stages:
     deps: &correspondence_deps
       - notebooks/correspondence.py
       - cdpc                 # the whole library: see tests/test_code_deps.py
-      - data/experts
-      - data/source
-      - data/target
+      - data/tasks/${item.task}     # its experts and datasets, and no other task's
       - data/cdpc/${item.task}/seed${item.seed}/models
     params:
       - dcc
@@ -361,9 +369,7 @@ stages:
     deps:
       - notebooks/cat_tr.py
       - cdpc                 # the whole library: see tests/test_code_deps.py
-      - data/experts
-      - data/source
-      - data/target
+      - data/tasks/${item.task}     # its experts and datasets, and no other task's
       - data/cdpc/${item.task}/seed${item.seed}/models
     params:
       - cat
@@ -401,8 +407,7 @@ stages:
     deps:
       - notebooks/naive_cdpc.py
       - cdpc                 # the whole library: see tests/test_code_deps.py
-      - data/source
-      - data/experts
+      - data/tasks/${item.task}     # its experts and datasets, and no other task's
       - data/cdpc/${item.task}/seed${item.seed}/decoder_cdpc
       - data/cdpc/${item.task}/seed${item.seed}/baselines
     params:
@@ -434,24 +439,24 @@ stages:
   cdpc_figures:       # Fig. 6, 7, 8 and the planners, aggregated over seeds
     foreach: ${study.tasks}
     do:
-      cmd: python -m cdpc.stage cdpc_figures ${item}
+      cmd: python -m cdpc.stage cdpc_figures ${key}
       deps:
         - notebooks/cdpc_figures.py
         - cdpc                 # the whole library: see tests/test_code_deps.py
-        - metrics/cdpc/${item}
+        - metrics/cdpc/${key}
       params:
         - study.seeds
       outs:
-        - data/notebooks/cdpc_figures/${item}.ipynb:
+        - data/notebooks/cdpc_figures/${key}.ipynb:
             persist: true
-        - figures/cdpc/${item}:
+        - figures/cdpc/${key}:
             cache: false
             persist: true
       metrics:
-        - metrics/cdpc_summary/${item}.json:
+        - metrics/cdpc_summary/${key}.json:
             cache: false
             persist: true
-        - metrics/cdpc_summary/${item}.csv:
+        - metrics/cdpc_summary/${key}.csv:
             cache: false
             persist: true
 

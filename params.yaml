@@ -16,7 +16,8 @@ gridworld:            # the CII toy of Fig. 1 / App. A (stage: gridworld)
   anneal_fraction: 0.7
 
 study:                # the MuJoCo / robosuite stages
-  tasks: [reacher-3joints]
+  tasks:              # task: its source and target env, as cdpc.envs.pairs names them (checked)
+    reacher-3joints: {source: Reacher-obsreward-v0, target: Reacher-3joints-v0}
   seeds: [0, 1, 2]     # learning seeds of the CDPC stages (experts and data have their own)
 
 experts:              # SAC experts: pi_src for sources, the D_tar expert for targets

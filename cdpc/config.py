@@ -29,7 +29,7 @@ from typing import Any, Callable
 
 import yaml
 
-from cdpc.envs.pairs import PAIR_ENV_IDS, PAIR_NAMES, ROBOSUITE_PAIR_NAMES, env_key
+from cdpc.envs.pairs import PAIR_ENV_IDS, PAIR_NAMES, ROBOSUITE_PAIR_NAMES, env_key, task_envs
 
 PROFILES_DIR = "profiles"
 
@@ -118,6 +118,16 @@ def names_from(choices: tuple[str, ...]) -> Rule:
     )
 
 
+def tasks_with_envs() -> Rule:
+    """study.tasks: {task: {source: ENV, target: ENV}}, the envs being the pair registry's."""
+    def check(value: dict) -> bool:
+        return bool(value) and all(name in PAIR_NAMES and entry == task_envs([name])[name]
+                                   for name, entry in value.items())
+    example = "; ".join(f"{name}: {envs}" for name, envs in task_envs(PAIR_NAMES[:1]).items())
+    return Rule((dict,), f"a non-empty mapping of tasks from {', '.join(PAIR_NAMES)} to their envs as "
+                         f"cdpc.envs.pairs names them, e.g. {example}", check)
+
+
 def random_seeds() -> Rule:
     return Rule((list,), f"a non-empty list of distinct integers in [0, {SEED_MAX}] (seeds)",
                 lambda v: bool(v) and all(_is_int(x) and 0 <= x <= SEED_MAX for x in v) and len(set(v)) == len(v))
@@ -170,7 +180,8 @@ class GridworldParams:
 class StudyParams:
     """Which domain pairs and which learning seeds the MuJoCo/robosuite CDPC stages run."""
 
-    tasks: list = param(names_from(PAIR_NAMES), "domain pairs (cdpc.envs.pair names)")
+    tasks: dict = param(tasks_with_envs(), "domain pairs (cdpc.envs.pair names), each with its source and target "
+                                           "env, which DVC reads to give each task's stages its own envs' files")
     seeds: list = param(random_seeds(), "learning seeds of the models, decoder and planner stages "
                                           "(experts and data have their own seeds)")
 
@@ -560,7 +571,7 @@ def parse(raw: Any, source: str = "params.yaml") -> Params:
 
 
 # Mappings a profile replaces whole instead of merging: they choose a set of envs.
-REPLACED_BY_PROFILES = ("source_steps", "target_steps")
+REPLACED_BY_PROFILES = ("tasks", "source_steps", "target_steps")
 
 
 def merge(base: dict, override: dict) -> dict:

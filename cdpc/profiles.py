@@ -22,7 +22,7 @@ import sys
 from pathlib import Path
 
 from cdpc import config
-from cdpc.envs.pairs import PAIR_ENV_IDS, env_key
+from cdpc.envs.pairs import PAIR_ENV_IDS, env_key, task_envs
 from cdpc.paths import project_root
 
 
@@ -32,14 +32,17 @@ def _hydra_value(value) -> str:
         return "true" if value else "false"
     if isinstance(value, list):
         return "[" + ",".join(_hydra_value(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{" + ",".join(f"{k}:{_hydra_value(v)}" for k, v in value.items()) + "}"
     return str(value)
 
 
-def _leaves(tree: dict, prefix: str = "") -> list[tuple[str, object]]:
+def _leaves(tree: dict, prefix: str = "", known: dict | None = None) -> list[tuple[str, object]]:
+    """(dotted key, value) of every leaf; a mapping that `known` lacks is one leaf, added whole."""
     out = []
     for key, value in tree.items():
-        if isinstance(value, dict):
-            out += _leaves(value, f"{prefix}{key}.")
+        if isinstance(value, dict) and (known is None or isinstance(known.get(key), dict)):
+            out += _leaves(value, f"{prefix}{key}.", None if known is None else known[key])
         else:
             out.append((f"{prefix}{key}", value))
     return out
@@ -51,7 +54,7 @@ def overrides(base: dict, merged: dict) -> list[str]:
     key=value changes a value, +key=value adds a key params.yaml lacks, ~key removes one
     (a profile replaces the env mappings whole).
     """
-    base_leaves, merged_leaves = dict(_leaves(base)), dict(_leaves(merged))
+    base_leaves, merged_leaves = dict(_leaves(base)), dict(_leaves(merged, known=base))
     out = []
     for key, value in merged_leaves.items():
         if key not in base_leaves:
@@ -73,7 +76,7 @@ def restrict(raw: dict, tasks: list[str] | None = None, seeds: list[int] | None 
         if unknown:
             raise config.ParamsError(f"--tasks: unknown task {', '.join(map(repr, unknown))}; "
                                      f"allowed: {', '.join(PAIR_ENV_IDS)}")
-        study["tasks"] = list(dict.fromkeys(tasks))
+        study["tasks"] = task_envs(dict.fromkeys(tasks))
         needed = {env_key(env_id) for task in tasks for env_id in PAIR_ENV_IDS[task]}
         for steps in ("source_steps", "target_steps"):
             if isinstance(experts.get(steps), dict):

@@ -1,9 +1,12 @@
 """Where each stage of the CDPC pipeline reads and writes, for one task (a domain pair) and seed.
 
-    data/experts/<env>/expert.zip              SAC experts (pi_src; the target expert)
-    data/target/<target env>/episodes          D_tar (learners: cdpc.data.load_learner_dataset)
-    data/target/<target env>/preferences       the teacher's labels
-    data/source/<source env>/episodes          source rollouts with rewards
+    data/experts/<env>/expert.zip              SAC experts, per env (pi_src; the target expert)
+    data/target/<target env>/                  D_tar and the teacher's labels, per env
+    data/source/<source env>/                  source rollouts with rewards, per env
+    data/tasks/<task>/                         the task's own copy of those (stage task_inputs@TASK):
+        source_expert.zip, target_expert.zip       the experts (each with its .sha256)
+        target/episodes, target/preferences        D_tar (learners: cdpc.data.load_learner_dataset)
+        source/episodes                            source rollouts
     data/cdpc/<task>/seed<k>/models            target dynamics, BC policy, learned source dynamics
     data/cdpc/<task>/seed<k>/decoder_<variant> decoder checkpoints (variant: cdpc, no_pref)
     data/cdpc/<task>/seed<k>/<baseline>        a baseline's models (baselines, dcc, cmd, cat_tr, naive)
@@ -11,15 +14,25 @@
     metrics/cdpc_summary/<task>.json, .csv     aggregated over seeds (stage cdpc_figures)
     figures/cdpc/<task>/                       Fig. 6, 7, 8, 12 and the planner comparison
 
+Every stage of a task reads its inputs from data/tasks/<task>, so its DVC deps are that
+task's files only: `dvc repro evaluate@reacher-3joints-0` trains that task's two experts and
+no other, and new data for another task never marks this one's results stale.
+
 One object names all of it, so notebooks never assemble paths by hand.
+
+    python -m cdpc.study inputs TASK    # the cmd of stage task_inputs@TASK
 """
 
 from __future__ import annotations
 
+import shutil
+import sys
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 from cdpc.envs.pairs import PAIR_ENV_IDS, env_key
+from cdpc.io import DIGEST_SUFFIX, remove_temp_files
 
 
 @dataclass(frozen=True)
@@ -41,24 +54,36 @@ class TaskFiles:
         return env_key(PAIR_ENV_IDS[self.task][1])
 
     @property
+    def inputs(self) -> Path:
+        """The task's own copy of its experts and datasets (stage task_inputs@TASK)."""
+        return self.root / "data" / "tasks" / self.task
+
+    def shared_inputs(self) -> dict[str, Path]:
+        """Where the per-env stages write what `inputs` copies: {name in inputs: the source}."""
+        data = self.root / "data"
+        return {"source_expert.zip": data / "experts" / self.source_env / "expert.zip",
+                "target_expert.zip": data / "experts" / self.target_env / "expert.zip",
+                "target": data / "target" / self.target_env, "source": data / "source" / self.source_env}
+
+    @property
     def source_expert(self) -> Path:
-        return self.root / "data" / "experts" / self.source_env / "expert.zip"
+        return self.inputs / "source_expert.zip"
 
     @property
     def target_expert(self) -> Path:
-        return self.root / "data" / "experts" / self.target_env / "expert.zip"
+        return self.inputs / "target_expert.zip"
 
     @property
     def target_dataset(self) -> Path:
-        return self.root / "data" / "target" / self.target_env / "episodes"
+        return self.inputs / "target" / "episodes"
 
     @property
     def preferences(self) -> Path:
-        return self.root / "data" / "target" / self.target_env / "preferences"
+        return self.inputs / "target" / "preferences"
 
     @property
     def source_dataset(self) -> Path:
-        return self.root / "data" / "source" / self.source_env / "episodes"
+        return self.inputs / "source" / "episodes"
 
     def run(self, seed: int) -> Path:
         return self.root / "data" / "cdpc" / self.task / f"seed{seed}"
@@ -80,3 +105,54 @@ class TaskFiles:
     @property
     def figures(self) -> Path:
         return self.root / "figures" / "cdpc" / self.task
+
+
+def assemble_inputs(files: TaskFiles) -> Path:
+    """Copy the task's experts and datasets into files.inputs, whole or not at all."""
+    sources = files.shared_inputs()
+    missing = [str(path) for path in sources.values() if not path.exists()]
+    if missing:
+        raise FileNotFoundError(f"task {files.task}: missing {', '.join(missing)}; the expert and data stages make "
+                                f"them (`dvc repro task_inputs@{files.task}` runs those first)")
+    files.inputs.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(dir=files.inputs.parent, prefix=f".cdpc-tmp-{files.task}."))
+    try:
+        for name, source in sources.items():
+            if source.is_dir():
+                shutil.copytree(source, staging / name)
+            else:
+                for path in (source, source.with_name(source.name + DIGEST_SUFFIX)):
+                    shutil.copy2(path, staging / path.name.replace("expert.zip", name))
+        remove_temp_files(staging)
+        retired = staging.with_name(staging.name + ".old")
+        if files.inputs.exists():
+            files.inputs.rename(retired)  # kept until the new copy is in place
+        staging.rename(files.inputs)
+        shutil.rmtree(retired, ignore_errors=True)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return files.inputs
+
+
+def main(argv: list[str] | None = None) -> int:
+    from cdpc import config
+    from cdpc.paths import project_root
+
+    argv = sys.argv[1:] if argv is None else argv
+    if len(argv) != 2 or argv[0] != "inputs":
+        print("usage: python -m cdpc.study inputs TASK", file=sys.stderr)
+        return 2
+    root = project_root()
+    try:
+        params = config.load(root / "params.yaml")
+        if argv[1] not in params.study.tasks:
+            raise config.ParamsError(f"task {argv[1]!r} is not in study.tasks ({', '.join(params.study.tasks)})")
+        assemble_inputs(TaskFiles(root, argv[1]))
+    except (config.ParamsError, FileNotFoundError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

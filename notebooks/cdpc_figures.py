@@ -39,7 +39,7 @@ from cdpc.io import write_json, write_text
 from cdpc.paths import project_root
 from cdpc.study import TaskFiles
 
-config.validate_section("study", {"tasks": [task], "seeds": seeds})
+config.validate_section("study", {"tasks": config.task_envs([task]), "seeds": seeds})
 files = TaskFiles(project_root(), task)
 plots.apply_style()
 

@@ -64,7 +64,7 @@ planner_settings = config.validate_section("mpc", mpc)
 eval_settings = config.validate_section("evaluation", evaluation)
 config.validate_section("decoder", {"gamma": gamma}, partial=True)
 config.validate_section("data", {"max_episode_steps": max_episode_steps}, partial=True)
-config.validate_section("study", {"tasks": [task], "seeds": [seed]})
+config.validate_section("study", {"tasks": config.task_envs([task]), "seeds": [seed]})
 Settings, train = TRAINERS[method]
 method_settings = Settings(**{k: v for k, v in settings.items() if k != "source_model_iterations"})
 files = TaskFiles(project_root(), task)

@@ -52,7 +52,7 @@ from cdpc.study import TaskFiles
 from cdpc.threads import torch_threads
 
 config.validate_section("decoder", decoder)
-config.validate_section("study", {"tasks": [task], "seeds": [seed]})
+config.validate_section("study", {"tasks": config.task_envs([task]), "seeds": [seed]})
 if variant not in VARIANTS:
     raise config.ParamsError(f"variant = {variant!r} is not allowed: expected one of {', '.join(VARIANTS)}")
 settings = DecoderSettings(**decoder, use_preferences=variant == "cdpc")

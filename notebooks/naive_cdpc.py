@@ -50,7 +50,7 @@ from cdpc.threads import torch_threads
 config.validate_section("naive", naive)
 eval_settings = config.validate_section("evaluation", evaluation)
 config.validate_section("data", {"max_episode_steps": max_episode_steps}, partial=True)
-config.validate_section("study", {"tasks": [task], "seeds": [seed]})
+config.validate_section("study", {"tasks": config.task_envs([task]), "seeds": [seed]})
 settings = NaiveSettings(**naive)
 files = TaskFiles(project_root(), task)
 domains = pair(task)

@@ -3,9 +3,18 @@
 gridworld:
   n_inits: 200
 study:
-  tasks: [reacher-3joints, reacher-4joints, reacher-5joints, reacher-6joints,
-          halfcheetah-3legs, walker-head, halfcheetah-stand,
-          panda-iiwa-lift, panda-iiwa-door, panda-iiwa-nutassemblyround, panda-stack-pickplace]
+  tasks:
+    reacher-3joints: {source: Reacher-obsreward-v0, target: Reacher-3joints-v0}
+    reacher-4joints: {source: Reacher-obsreward-v0, target: Reacher-4joints-v0}
+    reacher-5joints: {source: Reacher-obsreward-v0, target: Reacher-5joints-v0}
+    reacher-6joints: {source: Reacher-obsreward-v0, target: Reacher-6joints-v0}
+    halfcheetah-3legs: {source: HalfCheetah-obsreward-v0, target: HalfCheetah-3legs-v0}
+    walker-head: {source: Walker2d-obsreward-v0, target: Walker2d-head-v0}
+    halfcheetah-stand: {source: HalfCheetah-obsreward-v0, target: HalfCheetah-stand-v0}
+    panda-iiwa-lift: {source: Panda-Lift-v0, target: IIWA-Lift-v0}
+    panda-iiwa-door: {source: Panda-Door-v0, target: IIWA-Door-v0}
+    panda-iiwa-nutassemblyround: {source: Panda-NutAssemblyRound-v0, target: IIWA-NutAssemblyRound-v0}
+    panda-stack-pickplace: {source: Panda-Stack-v0, target: Panda-PickPlaceCan-v0}
   seeds: [0, 1, 2, 3, 4]
 experts:
   sac:

@@ -3,7 +3,8 @@ gridworld:
   n_inits: 20
   steps: 2000
 study:
-  tasks: [reacher-3joints]
+  tasks:
+    reacher-3joints: {source: Reacher-obsreward-v0, target: Reacher-3joints-v0}
   seeds: [0]
 experts:
   eval_every: 150

@@ -12,9 +12,10 @@ import json
 import pytest
 
 from cdpc import stage
+from cdpc.envs.pairs import task_envs
 
 HALFCHEETAH = {
-    "study": {"tasks": ["halfcheetah-3legs"]},
+    "study": {"tasks": task_envs(["halfcheetah-3legs"])},
     "experts": {"source_steps": {"HalfCheetah-obsreward-v0": 200}, "target_steps": {"HalfCheetah-3legs-v0": 200},
                 "eval_episodes": 1, "eval_every": 200, "checkpoint_every": 200},
     "data": {"transitions": 1200, "source_transitions": 400, "max_episode_steps": 40},

@@ -8,7 +8,7 @@ import pytest
 import yaml
 
 from cdpc import config, stage
-from cdpc.envs.pairs import PAIR_NAMES
+from cdpc.envs.pairs import PAIR_NAMES, task_envs
 from conftest import ROOT
 
 
@@ -39,9 +39,21 @@ def test_paper_profile_is_the_papers_scale():
 
 
 def test_unknown_task_name(raw):
-    raw["study"]["tasks"] = ["reacher-3joints", "reacher-7joints"]
+    raw["study"]["tasks"] = {**task_envs(["reacher-3joints"]), "reacher-7joints": {"source": "X-v0", "target": "Y-v0"}}
     message = _error(raw)
     assert "study.tasks" in message and "reacher-7joints" in message and "reacher-6joints" in message
+
+
+def test_a_task_with_other_envs_than_the_registrys(raw):
+    raw["study"]["tasks"] = {"reacher-3joints": {"source": "Reacher-obsreward-v0", "target": "Reacher-4joints-v0"}}
+    message = _error(raw)
+    assert "study.tasks" in message and "Reacher-3joints-v0" in message  # the expected mapping is shown
+
+
+def test_a_list_of_tasks_says_how_the_mapping_is_written(raw):
+    raw["study"]["tasks"] = ["reacher-3joints"]
+    message = _error(raw)
+    assert "study.tasks" in message and "reacher-3joints: {'source': 'Reacher-obsreward-v0'" in message
 
 
 def test_negative_size(raw):
@@ -89,11 +101,6 @@ def test_missing_key(raw):
     assert "missing key gridworld.seed" in _error(raw)
 
 
-def test_duplicate_tasks_rejected(raw):
-    raw["study"]["tasks"] = ["reacher-3joints", "reacher-3joints"]
-    assert "distinct" in _error(raw)
-
-
 def test_unknown_profile_lists_the_known_ones():
     with pytest.raises(config.ParamsError, match="known profiles: default, paper, smoke"):
         config.load(ROOT / "params.yaml", profile="huge")
@@ -132,7 +139,7 @@ def test_unknown_stage():
 
 
 def test_a_task_needs_its_experts_listed(raw):
-    raw["study"]["tasks"] = ["reacher-3joints", "halfcheetah-3legs"]
+    raw["study"]["tasks"] = task_envs(["reacher-3joints", "halfcheetah-3legs"])
     message = _error(raw)
     assert "halfcheetah-3legs" in message and "HalfCheetah-obsreward-v0" in message and "experts.source_steps" in message
     raw["experts"]["source_steps"]["HalfCheetah-obsreward-v0"] = 100
@@ -178,7 +185,7 @@ def test_profile_command_passes_every_override_to_dvc():
     assert command[1:4] == ["-m", "dvc", "exp"] and "run" in command
     overrides = [command[i + 1] for i, arg in enumerate(command) if arg == "-S"]
     assert "gridworld.n_inits=20" in overrides
-    assert "study.tasks=[reacher-3joints]" not in overrides  # unchanged values are not passed
+    assert not any(o.startswith("study.tasks") for o in overrides)  # unchanged values are not passed
     assert "experts.target_steps.Reacher-3joints-v0=300" in overrides
     assert "~experts.target_steps.Reacher-4joints-v0" in overrides  # a profile chooses its envs
 
@@ -188,7 +195,8 @@ def test_a_profile_for_some_tasks_and_seeds_trains_only_their_experts():
 
     paper = config.load_raw(ROOT / "params.yaml", "paper")
     cut = profiles.restrict(paper, ["reacher-3joints", "halfcheetah-3legs"], [0, 1])
-    assert cut["study"] == {**paper["study"], "tasks": ["reacher-3joints", "halfcheetah-3legs"], "seeds": [0, 1]}
+    assert cut["study"] == {**paper["study"], "tasks": task_envs(["reacher-3joints", "halfcheetah-3legs"]),
+                            "seeds": [0, 1]}
     assert cut["experts"]["source_steps"] == {"Reacher-obsreward-v0": 200000, "HalfCheetah-obsreward-v0": 1000000}
     assert cut["experts"]["target_steps"] == {"Reacher-3joints-v0": 200000, "HalfCheetah-3legs-v0": 1000000}
     assert paper["study"]["seeds"] == [0, 1, 2, 3, 4]  # the profile itself is left as it was
@@ -279,7 +287,7 @@ def test_cdpc_stage_items_are_tasks_seeds_and_variants():
 
 
 def test_robosuite_tasks_need_the_learned_dcc_form(raw):
-    raw["study"]["tasks"] = ["panda-iiwa-lift"]
+    raw["study"]["tasks"] = task_envs(["panda-iiwa-lift"])
     raw["experts"]["source_steps"]["Panda-Lift-v0"] = 10
     raw["experts"]["target_steps"]["IIWA-Lift-v0"] = 10
     message = _error(raw)

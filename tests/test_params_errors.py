@@ -221,7 +221,7 @@ def test_naive_source_pairs_beyond_any_source_dataset(raw):
 # ------------------------------------------------- lists given as strings (DVC: "'Value' object is not iterable")
 
 
-@pytest.mark.parametrize("key, value", [("study.tasks", "reacher-3joints"), ("study.seeds", "0, 1, 2"),
+@pytest.mark.parametrize("key, value", [("study.seeds", "0, 1, 2"),
                                         ("experts.sac.net_arch", "256, 256"), ("evaluation.planners", "cem"),
                                         ("baselines.bc_fractions", "0.1")])
 def test_a_string_for_a_list_names_the_key_and_the_list_form(raw, key, value):
@@ -231,10 +231,10 @@ def test_a_string_for_a_list_names_the_key_and_the_list_form(raw, key, value):
 
 def test_a_string_for_a_list_in_the_file(tmp_path):
     path = tmp_path / "params.yaml"
-    path.write_text((ROOT / "params.yaml").read_text().replace("tasks: [reacher-3joints]", "tasks: reacher-3joints"))
+    path.write_text((ROOT / "params.yaml").read_text().replace("seeds: [0, 1, 2]", "seeds: 0, 1, 2"))
     message = _load_error(path)
-    assert message.startswith(f"{path}: study.tasks = 'reacher-3joints' is not allowed")
-    assert message.endswith("; a YAML list is written [reacher-3joints]")
+    assert message.startswith(f"{path}: study.seeds = '0, 1, 2' is not allowed")
+    assert message.endswith("; a YAML list is written [0, 1, 2]")
 
 
 # ------------------------------------------------------------------ the file

@@ -22,7 +22,7 @@ METRIC_TYPES = {
 
 
 CORE_STAGES = ("gridworld", "expert_source@Reacher-obsreward-v0", "expert_target@Reacher-3joints-v0",
-               "data_target@Reacher-3joints-v0", "data_source@Reacher-obsreward-v0")
+               "data_target@Reacher-3joints-v0", "data_source@Reacher-obsreward-v0", "task_inputs@reacher-3joints")
 CDPC_STAGES = ("models@reacher-3joints-0", "decoder@reacher-3joints-0-cdpc", "decoder@reacher-3joints-0-no_pref",
                "evaluate@reacher-3joints-0", "baselines@reacher-3joints-0", "dcc@reacher-3joints-0",
                "cmd@reacher-3joints-0", "cat_tr@reacher-3joints-0", "naive@reacher-3joints-0",
@@ -143,8 +143,11 @@ def test_dvc_repro_is_incremental(project_copy):
     (project / "params.yaml").write_text(text.replace("flip_ratio: 0.0", "flip_ratio: 0.1"))
     assert _stale_stages(project) == {"data_target@Reacher-3joints-v0"}
     _dvc(project, "repro", "data_target@Reacher-3joints-v0")
-    # naive and the figures read only those stages' outputs: they rerun after them
-    assert _stale_stages(project) == set(CDPC_STAGES) - {"naive@reacher-3joints-0", "cdpc_figures@reacher-3joints"}
+    # the task's copy of its inputs is next; what learns from it follows once it has run
+    assert _stale_stages(project) == {"task_inputs@reacher-3joints"}
+    _dvc(project, "repro", "task_inputs@reacher-3joints")
+    # the figures read only those stages' outputs: they rerun after them
+    assert _stale_stages(project) == set(CDPC_STAGES) - {"cdpc_figures@reacher-3joints"}
     assert "zero_dcc_loss_decoders" in _dvc(project, "metrics", "show")
     assert "preferences.flip_ratio" in _dvc(project, "params", "diff")
 

@@ -49,6 +49,15 @@ def env_key(env_id: str) -> str:
     return env_id.split("/")[-1]
 
 
+def task_envs(tasks) -> dict[str, dict[str, str]]:
+    """`tasks` as params.yaml's study.tasks writes them: {task: {source: ENV, target: ENV}}.
+
+    DVC reads the mapping to give each task's stages its own two envs' files as deps (it cannot
+    look names up in this module); config checks that params.yaml's copy agrees with this one.
+    """
+    return {task: dict(zip(("source", "target"), map(env_key, PAIR_ENV_IDS[task]))) for task in tasks}
+
+
 # Every env of every pair by its key, e.g. {"Reacher-3joints-v0": "cdpc/Reacher-3joints-v0"}.
 ENV_IDS: dict[str, str] = {env_key(i): i for ids in PAIR_ENV_IDS.values() for i in ids}
 _ROBOSUITE_ENV_IDS = frozenset(i for name in ROBOSUITE_PAIR_NAMES for i in PAIR_ENV_IDS[name])
