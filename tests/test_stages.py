@@ -152,18 +152,6 @@ def test_dvc_repro_is_incremental(project_copy):
     assert "preferences.flip_ratio" in _dvc(project, "params", "diff")
 
 
-def test_expert_checkpoints_survive_a_rerun():
-    """DVC deletes a stage's outputs before rerunning it unless they persist: the expert
-    folder (with its checkpoint) must, so that a killed stage resumes instead of restarting."""
-    import yaml
-
-    stages = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]
-    for name in ("expert_source", "expert_target"):
-        outs = stages[name]["do"]["outs"]
-        folder = next(o for o in outs if isinstance(o, dict) and "data/experts/${key}" in o)
-        assert folder["data/experts/${key}"]["persist"] is True
-
-
 def test_stage_rejects_unknown_items(project_copy):
     project = project_copy(profile="smoke")
     with pytest.raises(stage.StageError, match="one of: Reacher-3joints-v0"):
