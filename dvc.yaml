@@ -455,6 +455,88 @@ stages:
             cache: false
             persist: true
 
+  # ---- Sweeps (params `sweeps`): one planner key varied on VALIDATION episodes. A condition
+  # (task, seed, value) is one stage item and one file, so conditions never overwrite each
+  # other and each is cached; a value added reruns nothing else. DVC's matrix cannot take a
+  # sweep's axes from its name, so each sweep has its block, the same but for the name
+  # (tests/test_sweeps.py checks each sweep of params.yaml has one).
+  sweep_planner_noise:
+    matrix:
+      task: ${sweeps.planner_noise.tasks}
+      seed: ${sweeps.planner_noise.seeds}
+      value: ${sweeps.planner_noise.values}
+    cmd: python -m cdpc.stage sweep_planner planner_noise/${item.task}/${item.seed}/${item.value}
+    deps: &sweep_deps
+      - notebooks/sweep_planner.py
+      - cdpc                 # the whole library: see tests/test_code_deps.py
+      - data/target          # Protocol reads D_tar's episodes and labels
+      - data/cdpc/${item.task}/seed${item.seed}/models
+      - data/cdpc/${item.task}/seed${item.seed}/decoder_cdpc
+    params:                  # not values, tasks, seeds: those name the items
+      - sweeps.planner_noise.key
+      - sweeps.planner_noise.methods
+      - sweeps.planner_noise.episodes
+      - mpc
+      - decoder.gamma
+      - data.max_episode_steps
+    outs:
+      - data/notebooks/sweep_planner/planner_noise/${item.task}/${item.seed}/${item.value}.ipynb:
+          persist: true
+    metrics:
+      - metrics/sweeps/planner_noise/${item.task}/seed${item.seed}/${item.value}.json:
+          cache: false
+          persist: true
+
+  sweep_planner_init_std:
+    matrix:
+      task: ${sweeps.planner_init_std.tasks}
+      seed: ${sweeps.planner_init_std.seeds}
+      value: ${sweeps.planner_init_std.values}
+    cmd: python -m cdpc.stage sweep_planner planner_init_std/${item.task}/${item.seed}/${item.value}
+    deps: *sweep_deps
+    params:
+      - sweeps.planner_init_std.key
+      - sweeps.planner_init_std.methods
+      - sweeps.planner_init_std.episodes
+      - mpc
+      - decoder.gamma
+      - data.max_episode_steps
+    outs:
+      - data/notebooks/sweep_planner/planner_init_std/${item.task}/${item.seed}/${item.value}.ipynb:
+          persist: true
+    metrics:
+      - metrics/sweeps/planner_init_std/${item.task}/seed${item.seed}/${item.value}.json:
+          cache: false
+          persist: true
+
+  sweep_figures:      # each sweep over seeds: mean and t-interval per value, its choice, its figure
+    foreach: ${sweeps}
+    do:
+      cmd: python -m cdpc.stage sweep_figures ${key}
+      deps:
+        - notebooks/sweep_figures.py
+        - cdpc                 # the whole library: see tests/test_code_deps.py
+        - metrics/sweeps/${key}
+      params:
+        - sweeps.${key}
+        - ${item.key}          # the swept key's value in params.yaml, against the sweep's choice
+      outs:
+        - data/notebooks/sweep_figures/${key}.ipynb:
+            persist: true
+        - figures/sweeps/${key}.png:
+            cache: false
+            persist: true
+        - figures/sweeps/${key}.pdf:
+            cache: false
+            persist: true
+      metrics:
+        - metrics/sweeps/${key}.json:
+            cache: false
+            persist: true
+        - metrics/sweeps/${key}.csv:
+            cache: false
+            persist: true
+
 plots:
   - gridworld training loss:
       template: linear

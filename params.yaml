@@ -83,7 +83,7 @@ decoder:              # the state decoder, L_pref + beta_dcc L_dcc + beta_rec L_
 mpc:                  # the cross-domain planner (Fig. 3)
   horizon: 20
   samples: 50
-  noise_std: 0.05             # chosen on validation episodes (scripts/sweep_planner_noise.py; README)
+  noise_std: 0.05             # chosen on validation episodes (sweeps below; README "Choices")
   noise_on: all
   iterations: 3               # CEM / MPPI
   elites: 5
@@ -148,3 +148,20 @@ evaluation:           # true target return on fresh initial states (never the da
   episodes: 20
   validation_episodes: 5
   planners: [random_shooting, cem, mppi]
+
+sweeps:               # one planner key varied on VALIDATION episodes (stages sweep_<name>@TASK-SEED-VALUE,
+                      # sweep_figures@<name>); the rest of the planner is mpc's. Each value is one stage item.
+  planner_noise:      # random shooting's noise on the BC actions (mpc.noise_on's); 0: every candidate is BC's rollout
+    key: mpc.noise_std
+    values: [0.0, 0.01, 0.05, 0.1, 0.3]
+    methods: [random_shooting]
+    tasks: [reacher-3joints]
+    seeds: [0, 1, 2]
+    episodes: 10
+  planner_init_std:   # CEM's initial std and MPPI's noise std
+    key: mpc.init_std
+    values: [0.02, 0.05, 0.1, 0.3]
+    methods: [cem, mppi]
+    tasks: [reacher-3joints]
+    seeds: [0, 1, 2]
+    episodes: 10

@@ -123,6 +123,11 @@ def random_seeds() -> Rule:
                 lambda v: bool(v) and all(_is_int(x) and 0 <= x <= SEED_MAX for x in v) and len(set(v)) == len(v))
 
 
+def numbers() -> Rule:
+    return Rule((list,), "a non-empty list of distinct finite numbers",
+                lambda v: bool(v) and all(_is_number(x) for x in v) and len(set(v)) == len(v))
+
+
 def positive_ints() -> Rule:
     return Rule((list,), "a non-empty list of integers >= 1",
                 lambda v: bool(v) and all(_is_int(x) and x >= 1 for x in v))
@@ -372,6 +377,39 @@ class NaiveParams:
     source_pairs: int = param(integer(1), "distinct pairs of source episodes labelled by their source returns")
 
 
+# The keys each planner reads (cdpc.mpc.cross_domain_agent; tests/test_sweeps.py checks it): a
+# sweep of a key no method of it reads would draw flat lines and choose nothing.
+PLANNER_KEYS = {
+    "random_shooting": ("horizon", "samples", "noise_std", "noise_on"),
+    "cem": ("horizon", "samples", "iterations", "elites", "init_std"),
+    "mppi": ("horizon", "samples", "iterations", "init_std", "temperature"),
+}
+# A sweep reruns the planner only (stage sweep_<name>): it can vary the planner's numeric keys.
+SWEEP_KEYS = tuple(f"mpc.{f.name}" for f in dataclasses.fields(MPCParams)
+                   if set(f.metadata["rule"].types) <= {int, float})
+
+
+@dataclass(frozen=True)
+class SweepParams:
+    """One sweep: one planner key set to each of its values in turn, measured on validation episodes."""
+
+    key: str = param(one_of(*SWEEP_KEYS), "the dotted params key it varies, the rest of mpc as params.yaml has it")
+    values: list = param(numbers(), "the values it tries, each allowed by the key's own rule; each is one "
+                                    "condition, one stage item")
+    methods: list = param(names_from(PLANNERS), "the planners run at each value, each one that reads the key")
+    tasks: list = param(names_from(PAIR_NAMES), "tasks it runs on, of study.tasks (it plans with their models)")
+    seeds: list = param(random_seeds(), "learning seeds whose models and CDPC decoder it plans with, of study.seeds")
+    episodes: int = param(integer(1), "validation episodes per seed and value (never the evaluation's)")
+
+
+@dataclass(frozen=True)
+class SweepsParams:
+    """Sweeps on validation episodes (stages sweep_<name>@TASK-SEED-VALUE, sweep_figures@<name>)."""
+
+    planner_noise: SweepParams = subsection(SweepParams, "random shooting's noise on the BC actions (mpc.noise_std)")
+    planner_init_std: SweepParams = subsection(SweepParams, "CEM's and MPPI's sampling std (mpc.init_std)")
+
+
 @dataclass(frozen=True)
 class Params:
     gridworld: GridworldParams
@@ -389,6 +427,7 @@ class Params:
     dcc_check: DCCCheckParams
     cat: CATParams
     naive: NaiveParams
+    sweeps: SweepsParams
 
 
 SECTIONS: dict[str, type] = {
@@ -407,6 +446,7 @@ SECTIONS: dict[str, type] = {
     "dcc_check": DCCCheckParams,
     "cat": CATParams,
     "naive": NaiveParams,
+    "sweeps": SweepsParams,
 }
 
 
@@ -493,9 +533,7 @@ def _check_consistency(params: Params, source: str) -> None:
             raise ParamsError(
                 f"{source}: decoder.dcc_form = 'simulator' is not allowed with study.tasks {no_simulator}: a "
                 "robosuite source cannot be set to a decoded observation; use dcc_form: model")
-    if params.mpc.elites > params.mpc.samples:
-        raise ParamsError(f"{source}: mpc.elites = {params.mpc.elites} is not allowed: expected at most "
-                          f"mpc.samples = {params.mpc.samples}")
+    _check_planner(params.mpc, source)
     if params.cat.checkpoint_every % params.cat.n_steps:
         raise ParamsError(f"{source}: cat.checkpoint_every = {params.cat.checkpoint_every} is not allowed: expected "
                           f"a multiple of cat.n_steps = {params.cat.n_steps} (checkpoints fall between rollouts)")
@@ -503,6 +541,14 @@ def _check_consistency(params: Params, source: str) -> None:
         raise ParamsError(f"{source}: cat.batch_size = {params.cat.batch_size} is not allowed: expected at most "
                           f"cat.n_steps = {params.cat.n_steps}")
     _check_pair_counts(params, source)
+    _check_sweeps(params, source)
+
+
+def _check_planner(mpc: MPCParams, source: str) -> None:
+    """Across the planner's keys (params mpc, or one condition of a sweep)."""
+    if mpc.elites > mpc.samples:
+        raise ParamsError(f"{source}: mpc.elites = {mpc.elites} is not allowed: expected at most "
+                          f"mpc.samples = {mpc.samples}")
 
 
 def _pairs(m: int) -> int:
@@ -531,6 +577,58 @@ def _check_pair_counts(params: Params, source: str) -> None:
         raise ParamsError(f"{source}: naive.source_pairs = {params.naive.source_pairs} is not allowed: expected at "
                           f"most {most}, the distinct pairs of at most data.source_transitions = "
                           f"{params.data.source_transitions} source episodes")
+
+
+def sweeps(params: Params) -> dict[str, SweepParams]:
+    """Every sweep of params `sweeps`, by name."""
+    return {f.name: getattr(params.sweeps, f.name) for f in dataclasses.fields(params.sweeps)}
+
+
+def value_of(params: Params, key: str) -> Any:
+    """The value of a dotted params key, e.g. value_of(params, "mpc.noise_std")."""
+    section, name = key.split(".")
+    return getattr(getattr(params, section), name)
+
+
+def _rule(cls: type, name: str) -> Rule:
+    return next(f.metadata["rule"] for f in dataclasses.fields(cls) if f.name == name)
+
+
+def sweep_condition(planner: MPCParams, key: str, value: Any, methods: list, where: str = "sweep",
+                    source: str = "notebook parameters") -> MPCParams:
+    """The planner settings of one sweep condition: params `mpc` with `key` set to `value`, checked.
+
+    The key must be one SweepParams allows, the value one that key's own rule allows, every
+    method a planner that reads the key, and the planner's settings consistent with it.
+    """
+    _check_rule(_rule(SweepParams, "key"), key, f"{where}.key", source)
+    _check_rule(_rule(SweepParams, "methods"), methods, f"{where}.methods", source)
+    section, name = key.split(".")
+    rule = _rule(SECTIONS[section], name)
+    if not _type_ok(value, rule.types) or not _is_number(value) or not rule.check(value):
+        raise ParamsError(f"{source}: {where}.values has {value!r}, which {key} does not allow: "
+                          f"expected {rule.expected}")
+    for method in methods:
+        if name not in PLANNER_KEYS[method]:
+            raise ParamsError(f"{source}: {where}.methods = {methods!r} is not allowed: {method} does not read "
+                              f"{key} (it reads {', '.join(f'mpc.{k}' for k in PLANNER_KEYS[method])})")
+    condition = dataclasses.replace(planner, **{name: value})
+    _check_planner(condition, f"{source}: {where} at {key} = {value!r}")
+    return condition
+
+
+def _check_sweeps(params: Params, source: str) -> None:
+    """Each sweep: tasks and seeds the study trains, and conditions `sweep_condition` accepts."""
+    for name, sweep in sweeps(params).items():
+        where = f"sweeps.{name}"
+        for axis in ("tasks", "seeds"):
+            given, trained = getattr(sweep, axis), getattr(params.study, axis)
+            outside = [x for x in given if x not in trained]
+            if outside:
+                raise ParamsError(f"{source}: {where}.{axis} = {given!r} is not allowed: {outside} not in "
+                                  f"study.{axis} = {trained!r} (a sweep plans with the models the study trains)")
+        for value in sweep.values:
+            sweep_condition(params.mpc, sweep.key, value, sweep.methods, where, source)
 
 
 def _check_top_level(raw: Any, source: str) -> dict:

@@ -478,3 +478,52 @@ def plot_method_intervals(summary: pd.DataFrame, title: str, xlabel: str,
         axes[0, -1].legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.02, 1.0))
     fig.tight_layout()
     return fig
+
+
+# ------------------------------------------------------------------ sweeps
+
+# A sweep's planners are the CDPC decoder in each planner: their rows in the other figures.
+PLANNER_METHODS = {"random_shooting": "cdpc", "cem": "cdpc_cem", "mppi": "cdpc_mppi"}
+
+
+def sweep_note(seeds: int, episodes: int) -> str:
+    """What a sweep figure's points and bands are, for its note under the title."""
+    if seeds * episodes == 1:
+        return "one seed, one validation episode: no band"
+    return (f"mean of {seeds} seeds × {episodes} validation episodes; "
+            f"band: 95% t-interval over the {seeds * episodes} returns")
+
+
+def plot_sweep(summary: pd.DataFrame, key: str, title: str, note: str, current: float | None = None) -> plt.Figure:
+    """Validation return against a swept key's value, one line per planner, one panel per task.
+
+    summary: task, method (a planner), value, mean, low, high. The values tried sit evenly
+    spaced (a sweep's grid often holds 0 and values decades apart); current: the value
+    params.yaml has, a dotted line where it is among them.
+    """
+    tasks = list(dict.fromkeys(summary["task"]))
+    values = sorted(summary["value"].unique())
+    position = {value: index for index, value in enumerate(values)}
+    fig, axes = plt.subplots(1, len(tasks), figsize=(5.2 * len(tasks) + 0.8, 3.4), squeeze=False)
+    for ax, task in zip(axes[0], tasks):
+        for method, group in summary[summary["task"] == task].groupby("method", sort=False):
+            group = group.sort_values("value")
+            x = group["value"].map(position)
+            name = PLANNER_METHODS.get(method, method)
+            color = METHOD_COLORS.get(name)
+            ax.plot(x, group["mean"], marker="o", ms=4, color=color, label=METHOD_LABELS.get(name, method))
+            ax.fill_between(x, group["low"], group["high"], color=color, alpha=0.2, lw=0)
+        if current in position:
+            ax.axvline(position[current], color="#444444", ls=":", lw=1, label=f"params.yaml: {current:g}")
+        ax.set_xticks(range(len(values)), [f"{v:g}" for v in values])
+        ax.set_xlabel(f"{key} (the values tried)")
+        ax.set_ylabel("average validation return")
+        if len(tasks) > 1:
+            ax.set_title(task, fontsize="medium")
+    if len(tasks) == 1:
+        _titled(axes[0, 0], f"{tasks[0]}: {title}", note)
+    else:
+        fig.suptitle(f"{title}\n{note}", fontsize="medium")
+    axes[0, -1].legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.02, 1.0))
+    fig.tight_layout()
+    return fig

@@ -3,6 +3,7 @@
     python -m cdpc.stage gridworld
     python -m cdpc.stage expert_target Reacher-3joints-v0     # a foreach stage: one item
     python -m cdpc.stage decoder reacher-3joints/0/cdpc       # a matrix stage: task/seed[/variant]
+    python -m cdpc.stage sweep_planner planner_noise/reacher-3joints/0/0.05   # sweep/task/seed/value
 
 This is the `cmd` of every notebook stage in dvc.yaml. It validates the whole of
 params.yaml before anything runs (a typo fails in a second), converts the jupytext source
@@ -40,6 +41,7 @@ import yaml
 from cdpc import config
 from cdpc.io import remove_temp_files
 from cdpc.paths import project_root
+from cdpc.study import condition_name
 
 KERNEL = "cdpc"
 EXECUTED_DIR = Path("data") / "notebooks"
@@ -57,6 +59,7 @@ class Stage:
     parameters: Callable[[config.Params, str | None], dict]
     items: Callable[[config.Params], list[str]] | None = None
     resumable: bool = False  # its outputs hold the state a killed run resumes from
+    address: Callable[[str], str] | None = None  # an item's DVC name, where it is not NAME@ITEM
 
 
 def _expert_parameters(role: str) -> Callable[[config.Params, str | None], dict]:
@@ -148,6 +151,32 @@ def _figures_parameters(params: config.Params, task: str | None) -> dict:
     return {"task": task, "seeds": list(params.study.seeds)}
 
 
+def _sweep_conditions(params: config.Params) -> list[str]:
+    """SWEEP/TASK/SEED/VALUE: every condition of every sweep, each one stage item."""
+    return [f"{name}/{task}/{seed}/{condition_name(value)}" for name, sweep in config.sweeps(params).items()
+            for task in sweep.tasks for seed in sweep.seeds for value in sweep.values]
+
+
+def _sweep_address(item: str) -> str:
+    # DVC's matrix cannot take a sweep's axes from its name: each sweep is a stage of its own
+    name, condition = item.split("/", 1)
+    return f"sweep_{name}@{condition.replace('/', '-')}"
+
+
+def _sweep_parameters(params: config.Params, item: str | None) -> dict:
+    name, task, seed, value = item.split("/")
+    sweep = config.sweeps(params)[name]
+    return {"sweep": name, "task": task, "seed": int(seed), "key": sweep.key,
+            "value": next(v for v in sweep.values if condition_name(v) == value), "methods": list(sweep.methods),
+            "episodes": sweep.episodes, "gamma": params.decoder.gamma, "mpc": config.section_dict(params, "mpc"),
+            "max_episode_steps": params.data.max_episode_steps}
+
+
+def _sweep_figures_parameters(params: config.Params, name: str | None) -> dict:
+    sweep = config.sweeps(params)[name]
+    return {"sweep": name, **dataclasses.asdict(sweep), "current": config.value_of(params, sweep.key)}
+
+
 STAGES: dict[str, Stage] = {
     "gridworld": Stage("notebooks/gridworld.py", lambda params, _: config.section_dict(params, "gridworld")),
     "expert_source": Stage("notebooks/expert.py", _expert_parameters("source"), items=_sources),
@@ -167,6 +196,10 @@ STAGES: dict[str, Stage] = {
                        resumable=True),
     "cdpc_figures": Stage("notebooks/cdpc_figures.py", _figures_parameters,
                           items=lambda params: list(params.study.tasks)),
+    "sweep_planner": Stage("notebooks/sweep_planner.py", _sweep_parameters, items=_sweep_conditions,
+                           address=_sweep_address),
+    "sweep_figures": Stage("notebooks/sweep_figures.py", _sweep_figures_parameters,
+                           items=lambda params: list(config.sweeps(params))),
 }
 
 
@@ -192,7 +225,11 @@ TIMES_FILE = WORK_DIR / "stage_times.csv"
 
 def dvc_address(name: str, item: str | None) -> str:
     """The DVC name of stage `name` for `item`: DVC's own under `dvc repro` (it sets DVC_STAGE)."""
-    return os.environ.get("DVC_STAGE") or (name if item is None else f"{name}@{item.replace('/', '-')}")
+    if os.environ.get("DVC_STAGE"):
+        return os.environ["DVC_STAGE"]
+    if item is not None and name in STAGES and STAGES[name].address:
+        return STAGES[name].address(item)
+    return name if item is None else f"{name}@{item.replace('/', '-')}"
 
 
 def stage_outputs(root: Path, address: str) -> list[Path]:
@@ -439,7 +476,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m cdpc.stage", description="Run one notebook stage.")
     parser.add_argument("stage", help=f"one of: {', '.join(STAGES)}")
     parser.add_argument("item", nargs="?", default=None,
-                        help="the item of a foreach stage (an env key, a task, or task/seed[/variant])")
+                        help="the item of a foreach stage (an env key, a task, task/seed[/variant], "
+                             "or sweep/task/seed/value)")
     parser.add_argument("--profile", default=None, help="apply profiles/<name>.yaml on top of params.yaml")
     args = parser.parse_args(argv)
     try:

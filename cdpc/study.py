@@ -10,6 +10,8 @@
     metrics/cdpc/<task>/seed<k>/               per-seed metrics, returns and curves of every method
     metrics/cdpc_summary/<task>.json, .csv     aggregated over seeds (stage cdpc_figures)
     figures/cdpc/<task>/                       Fig. 6, 7, 8, 12 and the planner comparison
+    metrics/sweeps/<sweep>/<task>/seed<k>/<value>.json   one condition of a sweep (stage sweep_<sweep>@)
+    metrics/sweeps/<sweep>.json, .csv          a sweep over seeds, and its figure figures/sweeps/<sweep>
 
 One object names all of it, so notebooks never assemble paths by hand.
 """
@@ -80,3 +82,28 @@ class TaskFiles:
     @property
     def figures(self) -> Path:
         return self.root / "figures" / "cdpc" / self.task
+
+
+def condition_name(value) -> str:
+    """A sweep value as a path segment and stage-name part: str(), as DVC writes ${item.value}."""
+    return str(value)
+
+
+@dataclass(frozen=True)
+class SweepFiles:
+    """Where a sweep (params `sweeps.<sweep>`) writes: each condition's returns, its summary, its figure."""
+
+    root: Path
+    sweep: str
+
+    def condition(self, task: str, seed: int, value) -> Path:
+        return self.root / "metrics" / "sweeps" / self.sweep / task / f"seed{seed}" / f"{condition_name(value)}.json"
+
+    def summary(self, suffix: str) -> Path:
+        """The over-seeds summary, `suffix` ".json" or ".csv"."""
+        return self.root / "metrics" / "sweeps" / f"{self.sweep}{suffix}"
+
+    @property
+    def figure(self) -> Path:
+        """The figure's stem (plots.save adds .png and .pdf)."""
+        return self.root / "figures" / "sweeps" / self.sweep

@@ -72,3 +72,12 @@ dcc_check:
   cmd_steps: 8
   repair_steps: 4
   eval_episodes: 1
+sweeps:               # two conditions of one sweep (distinct files), one of the other
+  planner_noise:
+    values: [0.0, 0.1]
+    seeds: [0]
+    episodes: 1
+  planner_init_std:
+    values: [0.1]
+    seeds: [0]
+    episodes: 1

@@ -46,7 +46,8 @@ def project_copy(tmp_path: Path):
 
 # The end-to-end pipeline runs take minutes each and the rest of the suite about as long:
 # collected first, `pytest -n 2` (the Makefile's) starts them on their own workers at once.
-LONG_TESTS = ("test_dvc_repro_is_incremental", "test_halfcheetah_3legs_runs_every_cdpc_stage")
+LONG_TESTS = ("test_dvc_repro_is_incremental", "test_halfcheetah_3legs_runs_every_cdpc_stage",
+              "test_a_sweep_runs_end_to_end_on_validation_episodes")
 
 
 def pytest_collection_modifyitems(items: list) -> None:

@@ -20,6 +20,7 @@ HALFCHEETAH = {
     "data": {"transitions": 1200, "source_transitions": 400, "max_episode_steps": 40},
     "preferences": {"n_pairs": 60, "n_heldout_pairs": 10},
     "decoder": {"dcc_form": "model"},  # the learned source model; reacher's repro test uses the simulator
+    "sweeps": {name: {"tasks": ["halfcheetah-3legs"]} for name in ("planner_noise", "planner_init_std")},
 }
 
 

@@ -280,6 +280,8 @@ def test_cdpc_stage_items_are_tasks_seeds_and_variants():
 
 def test_robosuite_tasks_need_the_learned_dcc_form(raw):
     raw["study"]["tasks"] = ["panda-iiwa-lift"]
+    for sweep in raw["sweeps"].values():  # a sweep's tasks are the study's
+        sweep["tasks"] = ["panda-iiwa-lift"]
     raw["experts"]["source_steps"]["Panda-Lift-v0"] = 10
     raw["experts"]["target_steps"]["IIWA-Lift-v0"] = 10
     message = _error(raw)

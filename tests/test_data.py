@@ -364,7 +364,7 @@ def test_only_privileged_code_names_the_true_reward_accessors():
     files = [*(root / "cdpc").rglob("*.py"), *(root / "notebooks").glob("*.py"), *(root / "scripts").glob("*.py"),
              *(root / "benchmarks").glob("*.py")]
     sources = {file.relative_to(root).as_posix(): file.read_text() for file in files}
-    assert "notebooks/target_models.py" in sources and "scripts/sweep_planner_noise.py" in sources
+    assert "notebooks/target_models.py" in sources and "notebooks/sweep_planner.py" in sources
     offenders = firewall_offenders(sources)
     assert not offenders, "reward firewall: " + "; ".join(offenders)
 
@@ -373,7 +373,7 @@ def test_only_privileged_code_names_the_true_reward_accessors():
     ("notebooks/target_models.py", "ranking = true_reward_transitions(files.target_dataset)"),
     ("notebooks/decoder.py", "returns = data.true_returns(files.target_dataset)"),
     ("cdpc/decoder_training.py", "from cdpc.data.store import read_episode_fields"),
-    ("scripts/sweep_planner_noise.py", "import h5py"),
+    ("notebooks/sweep_planner.py", "import h5py"),
     ("cdpc/baselines/naive.py", "from minari import load_dataset"),
 ])
 def test_the_firewall_scan_catches_a_planted_leak(path, leak):

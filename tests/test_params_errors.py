@@ -123,7 +123,7 @@ def test_no_rule_takes_a_boolean_for_a_number(raw, path):
 @pytest.mark.parametrize("element", [["nested"], {"a": 1}, None, "0.1", 7, math.inf])
 def test_every_list_checks_its_elements(raw, path, element):
     good = list(raw[path[0]][path[1]] if len(path) == 2 else raw[path[0]][path[1]][path[2]])
-    if element == 7 and path[-1] in ("seeds", "net_arch"):
+    if element == 7 and path[-1] in ("seeds", "net_arch", "values"):
         return  # a fine element of those lists
     value = good[:1] + [element]
     assert f"{_id(path)} = {value!r} is not allowed" in _error(_plant(raw, path, value))
@@ -140,6 +140,8 @@ def test_the_largest_seed_passes(raw):
     for path in SEED_KEYS:
         _plant(raw, path, 2**32 - 1)
     raw["study"]["seeds"] = [0, 2**32 - 1]
+    for sweep in raw["sweeps"].values():  # a sweep's seeds are the study's
+        sweep["seeds"] = [0, 2**32 - 1]
     config.parse(raw)
     raw["study"]["seeds"] = [0, 2**32]
     assert f"study.seeds = [0, {2**32}]" in _error(raw)

@@ -27,9 +27,13 @@ CDPC_STAGES = ("models@reacher-3joints-0", "decoder@reacher-3joints-0-cdpc", "de
                "evaluate@reacher-3joints-0", "baselines@reacher-3joints-0", "dcc@reacher-3joints-0",
                "cmd@reacher-3joints-0", "cat_tr@reacher-3joints-0", "naive@reacher-3joints-0",
                "cdpc_figures@reacher-3joints")
+# the smoke profile's sweeps: their conditions, then their figures
+SWEEP_STAGES = ("sweep_planner_noise@reacher-3joints-0-0.0", "sweep_planner_noise@reacher-3joints-0-0.1",
+                "sweep_planner_init_std@reacher-3joints-0-0.1")
+SWEEP_FIGURES = ("sweep_figures@planner_noise", "sweep_figures@planner_init_std")
 # the stages that read the planner's params (mpc): CDPC's evaluation and every baseline with a state decoder
 PLANNER_STAGES = ("evaluate@reacher-3joints-0", "dcc@reacher-3joints-0", "cmd@reacher-3joints-0",
-                  "cat_tr@reacher-3joints-0", "cdpc_figures@reacher-3joints")
+                  "cat_tr@reacher-3joints-0", "cdpc_figures@reacher-3joints", *SWEEP_STAGES, *SWEEP_FIGURES)
 
 
 def _parameters_cell(notebook: str) -> dict:
@@ -42,7 +46,9 @@ def _parameters_cell(notebook: str) -> dict:
 
 
 def _default_item(cell: dict) -> str | None:
-    """The stage item a parameters cell stands for: an env, a task, or task/seed[/variant]."""
+    """The stage item a parameters cell stands for: an env, a task, task/seed[/variant], a sweep or its condition."""
+    if "sweep" in cell:
+        return f"{cell['sweep']}/{cell['task']}/{cell['seed']}/{cell['value']}" if "value" in cell else cell["sweep"]
     if "env" in cell:
         return cell["env"]
     if "variant" in cell:
@@ -107,7 +113,7 @@ def test_dvc_repro_is_incremental(project_copy):
     for cmd in (["git", "init", "-q"], ["git", "add", "-A"], ["git", "commit", "-qm", "init"]):
         subprocess.run(cmd, cwd=project, check=True, env=env)
     first = _dvc(project, "repro")
-    for name in (*CORE_STAGES, *CDPC_STAGES):
+    for name in (*CORE_STAGES, *CDPC_STAGES, *SWEEP_STAGES, *SWEEP_FIGURES):
         assert f"Running stage '{name}'" in first, name
     for fig in ("fig6_decoder_performance", "fig6_decoder_performance_all", "fig7_without_preferences",
                 "fig8_preference_accuracy", "fig8_preference_accuracy_all", "fig12_naive_cdpc", "planners"):
@@ -144,7 +150,8 @@ def test_dvc_repro_is_incremental(project_copy):
     assert _stale_stages(project) == {"data_target@Reacher-3joints-v0"}
     _dvc(project, "repro", "data_target@Reacher-3joints-v0")
     # naive and the figures read only those stages' outputs: they rerun after them
-    assert _stale_stages(project) == set(CDPC_STAGES) - {"naive@reacher-3joints-0", "cdpc_figures@reacher-3joints"}
+    assert _stale_stages(project) == (set(CDPC_STAGES) - {"naive@reacher-3joints-0", "cdpc_figures@reacher-3joints"}
+                                      | set(SWEEP_STAGES))
     assert "zero_dcc_loss_decoders" in _dvc(project, "metrics", "show")
     assert "preferences.flip_ratio" in _dvc(project, "params", "diff")
 
