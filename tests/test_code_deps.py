@@ -58,13 +58,15 @@ def import_closure(notebook: Path) -> set[Path]:
 
 
 def stage_code_deps() -> dict[str, tuple[Path, list[str]]]:
-    """Each notebook stage of dvc.yaml: (its notebook, its deps as written)."""
+    """Each stage of dvc.yaml: (the code it runs: its notebook, or the module of `python -m`; its deps)."""
     stages = {}
     for name, spec in yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"].items():
-        deps = spec.get("do", spec).get("deps", [])
+        body = spec.get("do", spec)
+        deps = body.get("deps", [])
         notebooks = [d for d in deps if d.startswith("notebooks/")]
-        assert len(notebooks) == 1, f"{name}: one notebook among its deps, got {notebooks}"
-        stages[name] = (ROOT / notebooks[0], deps)
+        assert len(notebooks) <= 1, f"{name}: one notebook among its deps, got {notebooks}"
+        module = body["cmd"].split()[2]  # python -m MODULE ...
+        stages[name] = (ROOT / notebooks[0] if notebooks else module_file(module), deps)
     return stages
 
 
