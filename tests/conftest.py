@@ -52,3 +52,15 @@ LONG_TESTS = ("test_dvc_repro_is_incremental", "test_halfcheetah_3legs_runs_ever
 
 def pytest_collection_modifyitems(items: list) -> None:
     items.sort(key=lambda item: item.name not in LONG_TESTS)  # stable: the rest keep their order
+
+
+def run_stages(project: Path, sequence) -> None:
+    """Run (stage, item) pairs in order, as `dvc repro` would: task_inputs is no notebook stage."""
+    from cdpc import stage
+    from cdpc.study import TaskFiles, assemble_inputs
+
+    for name, item in sequence:
+        if name == "task_inputs":
+            assemble_inputs(TaskFiles(project, item))
+        else:
+            stage.run(name, item, root=project)

@@ -13,6 +13,7 @@ import pytest
 
 from cdpc import stage
 from cdpc.envs.pairs import task_envs
+from conftest import run_stages
 
 HALFCHEETAH = {
     "study": {"tasks": task_envs(["halfcheetah-3legs"])},
@@ -27,14 +28,13 @@ HALFCHEETAH = {
 
 def test_halfcheetah_3legs_runs_every_cdpc_stage(project_copy):
     project = project_copy(profile="smoke", overrides=HALFCHEETAH)
-    for name, item in (("expert_source", "HalfCheetah-obsreward-v0"), ("expert_target", "HalfCheetah-3legs-v0"),
+    run_stages(project, (("expert_source", "HalfCheetah-obsreward-v0"), ("expert_target", "HalfCheetah-3legs-v0"),
                        ("data_source", "HalfCheetah-obsreward-v0"), ("data_target", "HalfCheetah-3legs-v0"),
-                       ("models", "halfcheetah-3legs/0"), ("decoder", "halfcheetah-3legs/0/cdpc"),
+                       ("task_inputs", "halfcheetah-3legs"), ("models", "halfcheetah-3legs/0"), ("decoder", "halfcheetah-3legs/0/cdpc"),
                        ("decoder", "halfcheetah-3legs/0/no_pref"), ("evaluate", "halfcheetah-3legs/0"),
                        ("baselines", "halfcheetah-3legs/0"), ("dcc", "halfcheetah-3legs/0"),
                        ("cmd", "halfcheetah-3legs/0"), ("cat_tr", "halfcheetah-3legs/0"),
-                       ("naive", "halfcheetah-3legs/0"), ("cdpc_figures", "halfcheetah-3legs")):
-        stage.run(name, item, root=project)
+                       ("naive", "halfcheetah-3legs/0"), ("cdpc_figures", "halfcheetah-3legs")))
     run = project / "data" / "cdpc" / "halfcheetah-3legs" / "seed0"
     assert (run / "models" / "source_dynamics.pt").is_file()
     assert sorted(p.name for p in (run / "decoder_cdpc" / "checkpoints").iterdir()) == [

@@ -15,7 +15,7 @@ import yaml
 
 from cdpc import config, stage
 from cdpc.study import condition_name
-from conftest import ROOT
+from conftest import ROOT, run_stages
 
 
 @pytest.fixture
@@ -253,7 +253,7 @@ def test_a_condition_not_in_params_is_refused(project_copy):
 
 PREREQUISITES = (("expert_source", "Reacher-obsreward-v0"), ("expert_target", "Reacher-3joints-v0"),
                  ("data_source", "Reacher-obsreward-v0"), ("data_target", "Reacher-3joints-v0"),
-                 ("models", "reacher-3joints/0"), ("decoder", "reacher-3joints/0/cdpc"))
+                 ("task_inputs", "reacher-3joints"), ("models", "reacher-3joints/0"), ("decoder", "reacher-3joints/0/cdpc"))
 
 
 def test_a_sweep_runs_end_to_end_on_validation_episodes(project_copy):
@@ -268,8 +268,7 @@ def test_a_sweep_runs_end_to_end_on_validation_episodes(project_copy):
     params = config.load(project / "params.yaml")
     sweep = params.sweeps.planner_noise
     assert sweep.values == [0.0, 0.1] and sweep.seeds == [0]
-    for name, item in PREREQUISITES:
-        stage.run(name, item, root=project)
+    run_stages(project, PREREQUISITES)
     for value in sweep.values:
         stage.run("sweep_planner", f"planner_noise/reacher-3joints/0/{condition_name(value)}", root=project)
     stage.run("sweep_figures", "planner_noise", root=project)
