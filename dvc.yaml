@@ -3,6 +3,9 @@
 # `papermill -k cdpc`.
 # Every output is `persist`: DVC never deletes it before the command starts, and the stage
 # runner (cdpc/stage.py) backs it up, validates the params, and puts it back unless the run succeeds.
+# The reward firewall: of the stages that read D_tar, only data_target (the teacher) and
+# sac_off_tr (SAC-Off-TR) read its stored rewards; the learners write the same bytes with those
+# rewards zeroed (tests/test_firewall_stages.py: models, decoder, baselines, dcc, cmd, naive).
 stages:
   gridworld:
     cmd: python -m cdpc.stage gridworld
@@ -229,7 +232,7 @@ stages:
           y_label: average validation return
           persist: true
 
-  baselines:          # BC-top-X%, SAC-Off-TR, SAC-Off-RM: target policies learned from D_tar alone
+  baselines:          # BC-top-X%, SAC-Off-RM: target policies learned from D_tar and the preferences, no reward
     matrix:
       task: ${study.tasks}
       seed: ${study.seeds}
@@ -253,6 +256,33 @@ stages:
           cache: false
           persist: true
       - metrics/cdpc/${item.task}/seed${item.seed}/baseline_returns.csv:
+          cache: false
+          persist: true
+
+  sac_off_tr:         # SAC-Off-TR: offline SAC on D_tar with its true rewards (privileged, on the firewall's list)
+    matrix:
+      task: ${study.tasks}
+      seed: ${study.seeds}
+    cmd: python -m cdpc.stage sac_off_tr ${item.task}/${item.seed}
+    deps:
+      - notebooks/sac_off_tr.py
+      - cdpc                 # the whole library: see tests/test_code_deps.py
+      - data/target
+    params:
+      - baselines.sac_gradient_steps
+      - experts.sac
+      - evaluation.episodes
+      - data.max_episode_steps
+    outs:
+      - data/cdpc/${item.task}/seed${item.seed}/sac_off_tr:
+          persist: true
+      - data/notebooks/sac_off_tr/${item.task}/${item.seed}.ipynb:
+          persist: true
+    metrics:
+      - metrics/cdpc/${item.task}/seed${item.seed}/sac_off_tr.json:
+          cache: false
+          persist: true
+      - metrics/cdpc/${item.task}/seed${item.seed}/sac_off_tr_returns.csv:
           cache: false
           persist: true
 

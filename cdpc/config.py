@@ -294,7 +294,8 @@ class EvaluationParams:
 
 @dataclass(frozen=True)
 class BaselineParams:
-    """The baselines that learn from D_tar alone (stage baselines@TASK-SEED)."""
+    """The baselines that learn from D_tar alone (stage baselines@TASK-SEED; sac_off_tr@TASK-SEED
+    reads sac_gradient_steps)."""
 
     bc_fractions: list = param(shares(), "X of BC-top-X%: shares of D_tar's episodes, best first by the "
                                          "preference-fitted ranking")

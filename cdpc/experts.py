@@ -33,6 +33,7 @@ import hashlib
 import io
 import json
 import pickle
+import re
 import zipfile
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, fields
@@ -351,13 +352,18 @@ def _load_checkpoint(ckpt_dir: Path, state: dict[str, Any], env, device: str) ->
 # episode in progress is restarted at every checkpoint boundary (see `train_expert`).
 _UNSAVED = ("ep_info_buffer", "ep_success_buffer", "_last_obs", "_last_episode_starts", "_last_original_obs")
 _ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)  # zip's earliest date, for every member
+# SB3 writes a readable repr of every class attribute beside its pickle (the policy's and the
+# buffer's methods: "<function SACPolicy.forward at 0x7f...>"); the address differs in every
+# process. Loading reads the pickle alone, so the address is dropped.
+_ADDRESS = re.compile(rb" at 0x[0-9a-fA-F]+")
 
 
 def sb3_zip_bytes(model: BaseAlgorithm, exclude: tuple[str, ...] = ()) -> bytes:
     """SB3's zip of `model` (SAC, PPO), byte-deterministic for the same training.
 
     Left out or zeroed: the start time of `learn`, the seconds in each episode's record
-    (Monitor's "t") and the members' dates, so a rerun or a resumed run gives the same bytes
+    (Monitor's "t"), the members' dates and the memory addresses in the readable part of
+    "data", so a rerun, in this process or another, or a resumed run gives the same bytes
     (and the same DVC hash). `exclude`: more attributes not to save.
     """
     episodes = getattr(model, "ep_info_buffer", None) or ()
@@ -377,7 +383,8 @@ def sb3_zip_bytes(model: BaseAlgorithm, exclude: tuple[str, ...] = ()) -> bytes:
         for info in source.infolist():
             member = zipfile.ZipInfo(info.filename, date_time=_ZIP_EPOCH)
             member.compress_type, member.external_attr = info.compress_type, info.external_attr
-            target.writestr(member, source.read(info))
+            content = source.read(info)
+            target.writestr(member, _ADDRESS.sub(b"", content) if info.filename == "data" else content)
     return out.getvalue()
 
 

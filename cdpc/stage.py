@@ -127,6 +127,12 @@ def _baseline_parameters(params: config.Params, item: str | None) -> dict:
             "max_episode_steps": params.data.max_episode_steps}
 
 
+def _sac_off_tr_parameters(params: config.Params, item: str | None) -> dict:
+    return {**_split_run(item), "gradient_steps": params.baselines.sac_gradient_steps,
+            "sac": dataclasses.asdict(params.experts.sac), "episodes": params.evaluation.episodes,
+            "max_episode_steps": params.data.max_episode_steps}
+
+
 def _correspondence_parameters(method: str) -> Callable[[config.Params, str | None], dict]:
     def parameters(params: config.Params, item: str | None) -> dict:
         return {**_evaluate_parameters(params, item), "method": method,
@@ -158,6 +164,7 @@ STAGES: dict[str, Stage] = {
     "decoder": Stage("notebooks/decoder.py", _decoder_parameters, items=_decoder_runs, resumable=True),
     "evaluate": Stage("notebooks/evaluate.py", _evaluate_parameters, items=_runs),
     "baselines": Stage("notebooks/baselines.py", _baseline_parameters, items=_runs),
+    "sac_off_tr": Stage("notebooks/sac_off_tr.py", _sac_off_tr_parameters, items=_runs),
     "dcc": Stage("notebooks/correspondence.py", _correspondence_parameters("dcc"), items=_runs, resumable=True),
     "cmd": Stage("notebooks/correspondence.py", _correspondence_parameters("cmd"), items=_runs, resumable=True),
     "cat_tr": Stage("notebooks/cat_tr.py", _cat_parameters, items=_runs, resumable=True),

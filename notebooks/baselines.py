@@ -12,19 +12,22 @@
 # ---
 
 # %% [markdown]
-# # Baselines that learn a target policy from D_tar itself
+# # Baselines that learn a target policy from D_tar and the preferences alone
 #
-# Three of the paper's baselines never leave the target domain; each is measured by the same
-# protocol as CDPC (`cdpc.evaluate`: the same evaluation episodes and initial states):
+# Two of the paper's baselines never leave the target domain and never see a reward; each is
+# measured by the same protocol as CDPC (`cdpc.evaluate`: the same evaluation episodes and
+# initial states):
 #
 # | baseline | what it learns from | target information |
 # |---|---|---|
 # | **BC-top-X%** (X ∈ `bc_fractions`) | behaviour cloning of the best X% of D_tar's episodes, ranked by the Bradley–Terry fit to the labels | preferences |
-# | **SAC-Off-TR** | offline SAC on D_tar with the **true** target rewards | true reward |
 # | **SAC-Off-RM** | offline SAC on D_tar with a reward model learned from the labels (Bradley–Terry over summed predicted rewards) | preferences |
 #
-# Offline SAC here is plain SAC trained from a fixed replay buffer, without any conservatism,
-# as the baseline is named; it may overestimate actions D_tar never tried.
+# Their privileged sibling SAC-Off-TR, the same offline SAC on the true rewards, is a stage of
+# its own (`sac_off_tr`, notebooks/sac_off_tr.py), so that this notebook stays on the
+# learners' side of the reward firewall. Offline SAC here is plain SAC trained from a fixed
+# replay buffer, without any conservatism, as the baseline is named; it may overestimate
+# actions D_tar never tried.
 
 # %% tags=["parameters"]
 task = "reacher-3joints"
@@ -42,7 +45,7 @@ import pandas as pd
 from IPython.display import display
 
 from cdpc import config, data as datasets, evaluate, experts, plots
-from cdpc.baselines import predicted_rewards, train_offline_sac, train_reward_model, true_reward_transitions
+from cdpc.baselines import predicted_rewards, train_offline_sac, train_reward_model
 from cdpc.baselines.bc_top import clone_top_fraction
 from cdpc.envs import make_env, pair
 from cdpc.io import write_json, write_text
@@ -92,19 +95,8 @@ with torch_threads(1):
     sac_rm = train_offline_sac(domains.target_id, target.transitions, learned_rewards,
                                gradient_steps=settings.sac_gradient_steps,
                                sac=experts.SACSettings.from_dict(sac), seed=seed)
-sac_rm.save(out / "sac_off_rm.zip")
+experts.save_expert(sac_rm, out / "sac_off_rm.zip")  # byte-stable, hash beside
 policies["sac_off_rm"] = experts.expert_policy(sac_rm, deterministic=True)
-
-# %% [markdown]
-# ## SAC-Off-TR: the same with the true target rewards (a privileged baseline)
-
-# %%
-with torch_threads(1):
-    sac_tr = train_offline_sac(domains.target_id, target.transitions, true_reward_transitions(files.target_dataset),
-                               gradient_steps=settings.sac_gradient_steps,
-                               sac=experts.SACSettings.from_dict(sac), seed=seed)
-sac_tr.save(out / "sac_off_tr.zip")
-policies["sac_off_tr"] = experts.expert_policy(sac_tr, deterministic=True)
 
 # %% [markdown]
 # ## Final returns (the evaluation episodes of CDPC)

@@ -15,7 +15,7 @@
 # # CDPC and its baselines for one task, over seeds: Fig. 6, 7, 8, 12 and the planners compared
 #
 # Everything here is redrawn from the per-seed metrics of the `evaluate` stage and of the
-# baselines' stages (`baselines`, `dcc`, `cmd`, `cat_tr`, `naive`), in
+# baselines' stages (`baselines`, `sac_off_tr`, `dcc`, `cmd`, `cat_tr`, `naive`), in
 # `metrics/cdpc/<task>/seed<k>/`: no model runs in this notebook. A baseline stage that has
 # not run is left out of the figures.
 #
@@ -43,9 +43,11 @@ config.validate_section("study", {"tasks": [task], "seeds": seeds})
 files = TaskFiles(project_root(), task)
 plots.apply_style()
 
-# each stage's per-seed files: (metrics JSON, per-episode returns, decoder curve)
+# each stage's per-seed files: (metrics JSON, per-episode returns, decoder curve); in this
+# order, which is the order of the summary's rows
 STAGE_FILES = {"evaluate": ("evaluation.json", "returns.csv", "curve.csv"),
                "baselines": ("baselines.json", "baseline_returns.csv", None),
+               "sac_off_tr": ("sac_off_tr.json", "sac_off_tr_returns.csv", None),
                **{stage: (f"{stage}.json", f"{stage}_returns.csv", f"{stage}_curve.csv")
                   for stage in ("dcc", "cmd", "cat_tr", "naive")}}
 stages = [stage for stage, (metrics_file, _, _) in STAGE_FILES.items()

@@ -44,10 +44,14 @@ def project_copy(tmp_path: Path):
     return lambda **kw: make_project_copy(tmp_path, **kw)
 
 
-# The end-to-end pipeline runs take minutes each and the rest of the suite about as long:
-# collected first, `pytest -n 2` (the Makefile's) starts them on their own workers at once.
-LONG_TESTS = ("test_dvc_repro_is_incremental", "test_halfcheetah_3legs_runs_every_cdpc_stage")
+# The end-to-end pipeline runs take minutes each and the rest of the suite about as long, so
+# they are collected first, in this order. `pytest -n 2 --maxschedchunk 1` (the Makefile's)
+# hands each worker two tests to start with: the first worker runs the halfcheetah stages and
+# the firewall check, the second the dvc repro (the longest), and both then share the rest.
+LONG_TESTS = ("test_halfcheetah_3legs_runs_every_cdpc_stage",
+              "test_zeroed_rewards_change_no_output_of_a_reward_free_stage", "test_dvc_repro_is_incremental")
 
 
 def pytest_collection_modifyitems(items: list) -> None:
-    items.sort(key=lambda item: item.name not in LONG_TESTS)  # stable: the rest keep their order
+    order = {name: rank for rank, name in enumerate(LONG_TESTS)}
+    items.sort(key=lambda item: order.get(item.name, len(LONG_TESTS)))  # stable: the rest keep their order

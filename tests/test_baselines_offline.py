@@ -18,8 +18,8 @@ from cdpc.baselines import (
     predicted_rewards,
     train_offline_sac,
     train_reward_model,
-    true_reward_transitions,
 )
+from cdpc.baselines.sac_off_tr import true_reward_transitions
 from cdpc.data import (
     PreferenceSettings,
     TargetDataset,

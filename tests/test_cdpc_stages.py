@@ -29,9 +29,10 @@ def test_halfcheetah_3legs_runs_every_cdpc_stage(project_copy):
                        ("data_source", "HalfCheetah-obsreward-v0"), ("data_target", "HalfCheetah-3legs-v0"),
                        ("models", "halfcheetah-3legs/0"), ("decoder", "halfcheetah-3legs/0/cdpc"),
                        ("decoder", "halfcheetah-3legs/0/no_pref"), ("evaluate", "halfcheetah-3legs/0"),
-                       ("baselines", "halfcheetah-3legs/0"), ("dcc", "halfcheetah-3legs/0"),
-                       ("cmd", "halfcheetah-3legs/0"), ("cat_tr", "halfcheetah-3legs/0"),
-                       ("naive", "halfcheetah-3legs/0"), ("cdpc_figures", "halfcheetah-3legs")):
+                       ("baselines", "halfcheetah-3legs/0"), ("sac_off_tr", "halfcheetah-3legs/0"),
+                       ("dcc", "halfcheetah-3legs/0"), ("cmd", "halfcheetah-3legs/0"),
+                       ("cat_tr", "halfcheetah-3legs/0"), ("naive", "halfcheetah-3legs/0"),
+                       ("cdpc_figures", "halfcheetah-3legs")):
         stage.run(name, item, root=project)
     run = project / "data" / "cdpc" / "halfcheetah-3legs" / "seed0"
     assert (run / "models" / "source_dynamics.pt").is_file()

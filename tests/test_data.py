@@ -331,12 +331,13 @@ def _trained_weights(view, labels, folder) -> list[bytes]:
 
 
 # Code that may read true target rewards (DESIGN.md §4: the teacher, the *-TR baselines,
-# evaluation), and each way to read them. Extend these deliberately.
+# evaluation), and each way to read them. Extend these deliberately. This scan reads names;
+# tests/test_firewall_stages.py checks the reward-free stages by what they compute.
 TRUE_REWARD_ACCESSORS = ("read_true_rewards", "true_returns", "read_behaviour", "true_reward_transitions")
 MAY_READ_TRUE_REWARDS = ("cdpc/data/__init__.py", "cdpc/data/firewall.py", "cdpc/data/preferences.py",
-                         "cdpc/evaluate.py", "cdpc/baselines/__init__.py", "cdpc/baselines/sac_off_tr.py",
+                         "cdpc/evaluate.py", "cdpc/baselines/sac_off_tr.py",
                          "notebooks/target_data.py",  # the teacher's stage
-                         "notebooks/baselines.py")  # SAC-Off-TR, trained on the true reward by design
+                         "notebooks/sac_off_tr.py")  # SAC-Off-TR's stage, trained on the true reward by design
 # The raw reader of any stored field (rewards and behaviour included), and the file libraries.
 MAY_READ_RAW_FIELDS = ("cdpc/data/",)
 MAY_OPEN_DATASET_FILES = ("cdpc/data/store.py",)
@@ -372,6 +373,7 @@ def test_only_privileged_code_names_the_true_reward_accessors():
 @pytest.mark.parametrize("path, leak", [
     ("notebooks/target_models.py", "ranking = true_reward_transitions(files.target_dataset)"),
     ("notebooks/decoder.py", "returns = data.true_returns(files.target_dataset)"),
+    ("notebooks/baselines.py", "from cdpc.baselines.sac_off_tr import true_reward_transitions"),
     ("cdpc/decoder_training.py", "from cdpc.data.store import read_episode_fields"),
     ("scripts/sweep_planner_noise.py", "import h5py"),
     ("cdpc/baselines/naive.py", "from minari import load_dataset"),

@@ -150,6 +150,18 @@ def test_a_rerun_gives_the_same_bytes(tmp_path, fresh_run):
     assert again.return_mean == report.return_mean and digests(tmp_path) == digests(reference)
 
 
+def test_the_zip_holds_no_memory_address(fresh_run):
+    """SB3 writes reprs like "<function SACPolicy.forward at 0x7f...>" into "data": their
+    addresses differ in every process, so a rerun in another one would change the bytes."""
+    import zipfile
+
+    reference, _ = fresh_run
+    with zipfile.ZipFile(reference / "expert.zip") as archive:
+        data = archive.read("data")
+    assert b"<function SACPolicy.forward" in data and b" at 0x" not in data
+    assert load_expert(reference / "expert.zip").policy is not None  # SB3 loads the pickles, not the reprs
+
+
 def test_other_settings_keep_their_own_checkpoints(tmp_path, fresh_run):
     """A profile switch and back: the first settings' run is published again, not retrained."""
     reference, _ = fresh_run

@@ -24,9 +24,9 @@ METRIC_TYPES = {
 CORE_STAGES = ("gridworld", "expert_source@Reacher-obsreward-v0", "expert_target@Reacher-3joints-v0",
                "data_target@Reacher-3joints-v0", "data_source@Reacher-obsreward-v0")
 CDPC_STAGES = ("models@reacher-3joints-0", "decoder@reacher-3joints-0-cdpc", "decoder@reacher-3joints-0-no_pref",
-               "evaluate@reacher-3joints-0", "baselines@reacher-3joints-0", "dcc@reacher-3joints-0",
-               "cmd@reacher-3joints-0", "cat_tr@reacher-3joints-0", "naive@reacher-3joints-0",
-               "cdpc_figures@reacher-3joints")
+               "evaluate@reacher-3joints-0", "baselines@reacher-3joints-0", "sac_off_tr@reacher-3joints-0",
+               "dcc@reacher-3joints-0", "cmd@reacher-3joints-0", "cat_tr@reacher-3joints-0",
+               "naive@reacher-3joints-0", "cdpc_figures@reacher-3joints")
 # the stages that read the planner's params (mpc): CDPC's evaluation and every baseline with a state decoder
 PLANNER_STAGES = ("evaluate@reacher-3joints-0", "dcc@reacher-3joints-0", "cmd@reacher-3joints-0",
                   "cat_tr@reacher-3joints-0", "cdpc_figures@reacher-3joints")

@@ -1,0 +1,97 @@
+"""The reward firewall by behaviour, stage by stage: zeroing D_tar's stored rewards after the
+labels were made changes no byte that a reward-free stage writes.
+
+tests/test_data.py scans the code for the names of the reward readers, and checks the
+library's learners on zeroed rewards; this runs the pipeline's own notebooks (smoke profile,
+reacher-3joints), so a stage that reached the rewards by any road (a name the scan does not
+know, a direct file read) fails here. 14 stage runs of ~7 s each, mostly the kernel's start:
+~100 s on a 2-core machine.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from cdpc import stage
+from cdpc.data import Episode, true_returns, write_dataset
+from cdpc.data.store import RESERVED_KEYS, read_episode_fields, user_metadata
+from cdpc.envs import ENV_IDS, make_env
+from cdpc.experts import save_expert
+from cdpc.study import TaskFiles
+
+TASK = "reacher-3joints"
+EXPERTS = ("Reacher-obsreward-v0", "Reacher-3joints-v0")
+DATA_STAGES = (("data_source", "Reacher-obsreward-v0"), ("data_target", "Reacher-3joints-v0"))
+# Every stage that learns from D_tar without its rewards, and naive, which learns from two
+# of them. Left out for time (each would be two more runs): the no_pref decoder (the cdpc
+# decoder's notebook and code, one loss weight 0), and evaluate and cat_tr, which measure
+# with the env's reward and read D_tar only for held-out preferences.
+REWARD_FREE_STAGES = (("models", f"{TASK}/0"), ("decoder", f"{TASK}/0/cdpc"), ("baselines", f"{TASK}/0"),
+                      ("dcc", f"{TASK}/0"), ("cmd", f"{TASK}/0"), ("naive", f"{TASK}/0"))
+
+
+def _stand_in_experts(project: Path) -> None:
+    """Untrained SAC models as both experts: what is tested is D_tar's rewards, not the
+    experts' quality, and the expert stages would cost a kernel start each."""
+    from stable_baselines3 import SAC
+
+    for key in EXPERTS:
+        env = make_env(ENV_IDS[key])
+        save_expert(SAC("MlpPolicy", env, seed=0, device="cpu"), project / "data" / "experts" / key / "expert.zip")
+        env.close()
+
+
+def _outputs(project: Path) -> list[Path]:
+    """Every output dvc.yaml declares for the reward-free stages, but the executed notebooks
+    (papermill records the cells' times in them)."""
+    return [path for name, item in REWARD_FREE_STAGES
+            for path in stage.stage_outputs(project, stage.dvc_address(name, item)) if path.suffix != ".ipynb"]
+
+
+def _contents(project: Path) -> dict[str, bytes]:
+    """path -> bytes of every file of those outputs (the .sha256 sidecars included)."""
+    files = {}
+    for output in _outputs(project):
+        assert output.exists(), output
+        for file in sorted([output] if output.is_file() else output.rglob("*")):
+            if file.is_file():
+                files[file.relative_to(project).as_posix()] = file.read_bytes()
+    return files
+
+
+def _zero_stored_rewards(path: Path) -> None:
+    """Rewrite the dataset at `path` as it was, every stored reward 0 (the learners' view unchanged)."""
+    fields = ("observations", "actions", "rewards", "terminations", "truncations", "behaviour", "seed")
+    record, arrays = read_episode_fields(path, fields)
+    episodes = [Episode(observations=obs, actions=actions, rewards=np.zeros_like(rewards), terminations=terminations,
+                        truncations=truncations, behaviour=str(behaviour), seed=int(seed))
+                for obs, actions, rewards, terminations, truncations, behaviour, seed in zip(*arrays.values())]
+    metadata = {key: value for key, value in user_metadata(record).items() if key not in RESERVED_KEYS}
+    write_dataset(path, episodes, env_id=record["env_id"], metadata=metadata)
+
+
+def test_zeroed_rewards_change_no_output_of_a_reward_free_stage(project_copy):
+    project = project_copy(profile="smoke")
+    _stand_in_experts(project)
+    for name, item in DATA_STAGES:
+        stage.run(name, item, root=project)
+    for name, item in REWARD_FREE_STAGES:
+        stage.run(name, item, root=project)
+    real = _contents(project)
+
+    dataset = TaskFiles(project, TASK).target_dataset
+    assert true_returns(dataset).any()
+    _zero_stored_rewards(dataset)  # after data_target made the labels: they stay as they are
+    assert not true_returns(dataset).any()
+    for path in _outputs(project):  # from scratch: the resumable stages would resume otherwise
+        shutil.rmtree(path) if path.is_dir() else path.unlink()
+    for name, item in REWARD_FREE_STAGES:
+        stage.run(name, item, root=project)
+    zeroed = _contents(project)
+
+    assert sorted(zeroed) == sorted(real)
+    changed = [path for path in real if real[path] != zeroed[path]]
+    assert not changed, f"zeroing D_tar's stored rewards changed the outputs of reward-free stages: {changed}"
