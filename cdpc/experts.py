@@ -49,7 +49,8 @@ from stable_baselines3.common.logger import Logger
 from tqdm import tqdm  # plain text bar: readable in logs and in papermill's captured stderr
 
 from cdpc.envs import make_env
-from cdpc.io import DIGEST_SUFFIX, CorruptFileError, verify_file, write_bytes_verified, write_json, write_text
+from cdpc.io import (DIGEST_SUFFIX, CorruptFileError, read_bytes_verified, verify_file, write_bytes_verified, write_json,
+                     write_text)
 from cdpc.threads import torch_threads
 
 # Evaluation episodes are reset with seeds far from the training seed, so the eval env never
@@ -378,8 +379,13 @@ def sb3_zip_bytes(model: BaseAlgorithm, exclude: tuple[str, ...] = ()) -> bytes:
         for info, t in zip(episodes, times):
             if t is not None:
                 info["t"] = t
+    return _normalised_zip(written.getvalue())
+
+
+def _normalised_zip(data: bytes) -> bytes:
+    """An SB3 zip with every member dated _ZIP_EPOCH and no memory address in "data" (idempotent)."""
     out = io.BytesIO()
-    with zipfile.ZipFile(written) as source, zipfile.ZipFile(out, "w") as target:
+    with zipfile.ZipFile(io.BytesIO(data)) as source, zipfile.ZipFile(out, "w") as target:
         for info in source.infolist():
             member = zipfile.ZipInfo(info.filename, date_time=_ZIP_EPOCH)
             member.compress_type, member.external_attr = info.compress_type, info.external_attr
@@ -571,8 +577,8 @@ def train_expert(
 
 def _publish(finished_dir: Path, out_dir: Path, env_id: str, steps: int, *, resumed_from: int) -> ExpertReport:
     """Copy a finished run's expert.zip and learning curve into out_dir; its report."""
-    verify_file(finished_dir / MODEL_FILE)
-    write_bytes_verified(out_dir / MODEL_FILE, (finished_dir / MODEL_FILE).read_bytes())
+    # Normalised again: a run finished by an earlier version kept the addresses SB3 writes.
+    write_bytes_verified(out_dir / MODEL_FILE, _normalised_zip(read_bytes_verified(finished_dir / MODEL_FILE)))
     curve_text = (finished_dir / CURVE_FILE).read_text()
     write_text(out_dir / CURVE_FILE, curve_text)
     final = list(csv.DictReader(io.StringIO(curve_text)))[-1]
