@@ -50,7 +50,7 @@ config.validate_section("baselines", {"sac_gradient_steps": gradient_steps}, par
 config.validate_section("experts", {"sac": sac}, partial=True)
 config.validate_section("evaluation", {"episodes": episodes}, partial=True)
 config.validate_section("data", {"max_episode_steps": max_episode_steps}, partial=True)
-config.validate_section("study", {"tasks": [task], "seeds": [seed]})
+config.validate_section("study", {"tasks": config.task_envs([task]), "seeds": [seed]})
 files = TaskFiles(project_root(), task)
 domains = pair(task)
 out = files.run(seed) / "sac_off_tr"

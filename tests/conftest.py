@@ -40,6 +40,21 @@ def make_project_copy(dest: Path, profile: str = "smoke", overrides: dict | None
 
 
 @pytest.fixture
+def raw():
+    """params.yaml as a mapping, to plant bad values in."""
+    return config.read_yaml(ROOT / "params.yaml")
+
+
+def params_error(raw: dict) -> str:
+    """The message of the ParamsError that parsing `raw` raises: one line."""
+    with pytest.raises(config.ParamsError) as info:
+        config.parse(raw)
+    message = str(info.value)
+    assert "\n" not in message  # one line
+    return message
+
+
+@pytest.fixture
 def project_copy(tmp_path: Path):
     return lambda **kw: make_project_copy(tmp_path, **kw)
 

@@ -9,20 +9,7 @@ import yaml
 
 from cdpc import config, stage
 from cdpc.envs.pairs import PAIR_NAMES, task_envs
-from conftest import ROOT
-
-
-@pytest.fixture
-def raw():
-    return config.read_yaml(ROOT / "params.yaml")
-
-
-def _error(raw: dict) -> str:
-    with pytest.raises(config.ParamsError) as info:
-        config.parse(raw)
-    message = str(info.value)
-    assert "\n" not in message  # one line
-    return message
+from conftest import ROOT, params_error as _error
 
 
 @pytest.mark.parametrize("profile", [None, "smoke", "paper"])

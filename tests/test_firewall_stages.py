@@ -21,10 +21,11 @@ from cdpc.data.store import RESERVED_KEYS, read_episode_fields, user_metadata
 from cdpc.envs import ENV_IDS, make_env
 from cdpc.experts import save_expert
 from cdpc.study import TaskFiles
+from conftest import run_stages
 
 TASK = "reacher-3joints"
 EXPERTS = ("Reacher-obsreward-v0", "Reacher-3joints-v0")
-DATA_STAGES = (("data_source", "Reacher-obsreward-v0"), ("data_target", "Reacher-3joints-v0"))
+DATA_STAGES = (("data_source", "Reacher-obsreward-v0"), ("data_target", "Reacher-3joints-v0"), ("task_inputs", TASK))
 # Every stage that learns from D_tar without its rewards, and naive, which learns from two
 # of them. Left out for time (each would be two more runs): the no_pref decoder (the cdpc
 # decoder's notebook and code, one loss weight 0), and evaluate and cat_tr, which measure
@@ -76,20 +77,16 @@ def _zero_stored_rewards(path: Path) -> None:
 def test_zeroed_rewards_change_no_output_of_a_reward_free_stage(project_copy):
     project = project_copy(profile="smoke")
     _stand_in_experts(project)
-    for name, item in DATA_STAGES:
-        stage.run(name, item, root=project)
-    for name, item in REWARD_FREE_STAGES:
-        stage.run(name, item, root=project)
+    run_stages(project, DATA_STAGES + REWARD_FREE_STAGES)
     real = _contents(project)
 
     dataset = TaskFiles(project, TASK).target_dataset
     assert true_returns(dataset).any()
-    _zero_stored_rewards(dataset)  # after data_target made the labels: they stay as they are
+    _zero_stored_rewards(dataset)  # after data_target made the labels (the task's copy the learners read)
     assert not true_returns(dataset).any()
     for path in _outputs(project):  # from scratch: the resumable stages would resume otherwise
         shutil.rmtree(path) if path.is_dir() else path.unlink()
-    for name, item in REWARD_FREE_STAGES:
-        stage.run(name, item, root=project)
+    run_stages(project, REWARD_FREE_STAGES)
     zeroed = _contents(project)
 
     assert sorted(zeroed) == sorted(real)

@@ -16,7 +16,7 @@ import pytest
 import yaml
 
 from cdpc import config
-from conftest import ROOT
+from conftest import ROOT, params_error as _error
 
 RAW = config.read_yaml(ROOT / "params.yaml")
 ONE_LINE_FILES = {  # file-level errors: (content, what the one line must say)
@@ -35,14 +35,6 @@ ONE_LINE_FILES = {  # file-level errors: (content, what the one line must say)
 @pytest.fixture
 def raw():
     return copy.deepcopy(RAW)
-
-
-def _error(raw: dict) -> str:
-    with pytest.raises(config.ParamsError) as info:
-        config.parse(raw)
-    message = str(info.value)
-    assert "\n" not in message  # one line
-    return message
 
 
 def _load_error(path) -> str:

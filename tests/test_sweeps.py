@@ -15,20 +15,7 @@ import yaml
 
 from cdpc import config, stage
 from cdpc.study import condition_name
-from conftest import ROOT, run_stages
-
-
-@pytest.fixture
-def raw():
-    return config.read_yaml(ROOT / "params.yaml")
-
-
-def _error(raw: dict) -> str:
-    with pytest.raises(config.ParamsError) as info:
-        config.parse(raw)
-    message = str(info.value)
-    assert "\n" not in message  # one line
-    return message
+from conftest import ROOT, params_error as _error, run_stages
 
 
 # ------------------------------------------------------------------ the params section
