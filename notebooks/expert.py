@@ -23,7 +23,7 @@
 #   performance reference of the normalised score. No learner ever sees it.
 #
 # Training checkpoints every `checkpoint_every` steps into a machine-local work folder
-# (`.cdpc/work/experts/ENV`, one subfolder per settings): a killed stage, rerun, resumes from
+# (`.cdpc/experts/ENV`, one subfolder per settings): a killed stage, rerun, resumes from
 # its last checkpoint to the byte-identical expert, and going back to earlier settings (a
 # profile switch) finds its finished run there instead of retraining. Training episodes start
 # from reset seeds far from every evaluation episode's. The learning curve is a DVC plot
@@ -55,7 +55,7 @@ if not isinstance(expert_steps, int) or expert_steps < 1:
     raise config.ParamsError(f"expert_steps = {expert_steps!r} is not allowed: expected an integer >= 1")
 root = project_root()
 out = root / "data" / "experts" / env
-work = root / ".cdpc" / "work" / "experts" / env  # checkpoints: not a DVC output
+work = root / ".cdpc" / "experts" / env  # checkpoints: not a DVC output
 plots.apply_style()
 
 # %% [markdown]

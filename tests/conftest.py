@@ -84,3 +84,20 @@ def run_stages(project: Path, sequence) -> None:
             assemble_inputs(TaskFiles(project, item))
         else:
             stage.run(name, item, root=project)
+
+
+def record_resets(monkeypatch, module) -> list:
+    """Every `seed` passed to reset() by the envs `module` makes with make_env, in order."""
+    import gymnasium as gym
+
+    from cdpc.envs import make_env
+
+    seeds: list = []
+
+    class RecordResets(gym.Wrapper):
+        def reset(self, *, seed=None, options=None):
+            seeds.append(seed)
+            return self.env.reset(seed=seed, options=options)
+
+    monkeypatch.setattr(module, "make_env", lambda env_id, **kwargs: RecordResets(make_env(env_id, **kwargs)))
+    return seeds

@@ -179,19 +179,11 @@ def test_deterministic_for_a_seed(source_expert, tmp_path):
 
 
 def test_training_never_resets_to_an_evaluation_initial_state(source_expert, tmp_path, monkeypatch):
-    import gymnasium as gym
-
     import cdpc.baselines.cat as cat
     from cdpc.evaluate import EVALUATION_SEED, VALIDATION_SEED
+    from conftest import record_resets
 
-    seeds = []
-
-    class RecordResets(gym.Wrapper):
-        def reset(self, *, seed=None, options=None):
-            seeds.append(seed)
-            return self.env.reset(seed=seed, options=options)
-
-    monkeypatch.setattr(cat, "make_env", lambda env_id, **kwargs: RecordResets(make_env(env_id, **kwargs)))
+    seeds = record_resets(monkeypatch, cat)
     run(source_expert, tmp_path, seed=1, timesteps=192)  # 10 episodes of 20 steps, resumed once below
     run(source_expert, tmp_path, seed=1, timesteps=256)
     given = [s for s in seeds if s is not None]

@@ -178,20 +178,11 @@ def test_other_settings_keep_their_own_checkpoints(tmp_path, fresh_run):
 
 def test_training_never_resets_to_an_evaluation_initial_state(tmp_path, monkeypatch):
     """Every reset seed of the training env lies outside the evaluation and validation ranges."""
-    import gymnasium as gym
-
     import cdpc.experts as experts
-    from cdpc.envs import make_env
     from cdpc.evaluate import EVALUATION_SEED, VALIDATION_SEED
+    from conftest import record_resets
 
-    seeds = []
-
-    class RecordResets(gym.Wrapper):
-        def reset(self, *, seed=None, options=None):
-            seeds.append(seed)
-            return self.env.reset(seed=seed, options=options)
-
-    monkeypatch.setattr(experts, "make_env", lambda env_id, **kwargs: RecordResets(make_env(env_id, **kwargs)))
+    seeds = record_resets(monkeypatch, experts)
     train(tmp_path, 200)
     training = [s for s in seeds if s is not None and s >= experts.TRAINING_RESET_SEED_BASE]
     assert training == [experts.training_reset_seed(0, 0), experts.training_reset_seed(0, 100)]

@@ -217,4 +217,4 @@ def test_a_profile_round_trip_republishes_the_expert(project_copy):
     executed = stage.run(*expert_stage, root=project)
     assert snapshot(project, folders=("data/experts", "metrics/experts")) == smoke
     assert "resumed_from_step=300" in executed.read_text()  # published from its finished run: no training
-    assert len(list((project / ".cdpc" / "work" / "experts" / "Reacher-3joints-v0").iterdir())) == 2
+    assert len(list((project / ".cdpc" / "experts" / "Reacher-3joints-v0").iterdir())) == 2
