@@ -5,7 +5,7 @@
 # runner (cdpc/stage.py) backs it up, validates the params, and puts it back unless the run succeeds.
 # The reward firewall: of the stages that read D_tar, only data_target (the teacher) and
 # sac_off_tr (SAC-Off-TR) read its stored rewards; the learners write the same bytes with those
-# rewards zeroed (tests/test_firewall_stages.py: models, decoder, baselines, dcc, cmd, naive).
+# rewards zeroed (tests/test_firewall_stages.py: models, decoder, baselines, dcc, cmd, naive_cdpc).
 stages:
   gridworld:
     cmd: python -m cdpc.stage gridworld
@@ -226,14 +226,14 @@ stages:
       - data/notebooks/evaluate/${item.task}/${item.seed}.ipynb:
           persist: true
     metrics:
-      - metrics/cdpc/${item.task}/seed${item.seed}/evaluation.json:
+      - metrics/cdpc/${item.task}/seed${item.seed}/evaluate.json:
           cache: false
           persist: true
-      - metrics/cdpc/${item.task}/seed${item.seed}/returns.csv:
+      - metrics/cdpc/${item.task}/seed${item.seed}/evaluate_returns.csv:
           cache: false
           persist: true
     plots:
-      - metrics/cdpc/${item.task}/seed${item.seed}/curve.csv:
+      - metrics/cdpc/${item.task}/seed${item.seed}/evaluate_curve.csv:
           cache: false
           x: iteration
           y: return_mean
@@ -265,7 +265,7 @@ stages:
       - metrics/cdpc/${item.task}/seed${item.seed}/baselines.json:
           cache: false
           persist: true
-      - metrics/cdpc/${item.task}/seed${item.seed}/baseline_returns.csv:
+      - metrics/cdpc/${item.task}/seed${item.seed}/baselines_returns.csv:
           cache: false
           persist: true
 
@@ -402,7 +402,7 @@ stages:
       - data/tasks/${item.task}     # its experts and datasets, and no other task's
       - data/cdpc/${item.task}/seed${item.seed}/models
     params:
-      - cat
+      - cat_tr
       - mpc
       - evaluation
       - decoder.gamma
@@ -429,11 +429,11 @@ stages:
           y_label: average validation return
           persist: true
 
-  naive:              # App. B / Fig. 12: pi_src through CDPC's decoder and a preference-trained action encoder
+  naive_cdpc:         # App. B / Fig. 12: pi_src through CDPC's decoder and a preference-trained action encoder
     matrix:
       task: ${study.tasks}
       seed: ${study.seeds}
-    cmd: python -m cdpc.stage naive ${item.task}/${item.seed}
+    cmd: python -m cdpc.stage naive_cdpc ${item.task}/${item.seed}
     deps:
       - notebooks/naive_cdpc.py
       - cdpc                 # the whole library: see tests/test_code_deps.py
@@ -441,23 +441,23 @@ stages:
       - data/cdpc/${item.task}/seed${item.seed}/decoder_cdpc
       - data/cdpc/${item.task}/seed${item.seed}/baselines
     params:
-      - naive
+      - naive_cdpc
       - evaluation
       - data.max_episode_steps
     outs:
-      - data/cdpc/${item.task}/seed${item.seed}/naive:   # persist: resumes
+      - data/cdpc/${item.task}/seed${item.seed}/naive_cdpc:   # persist: resumes
           persist: true
-      - data/notebooks/naive/${item.task}/${item.seed}.ipynb:
+      - data/notebooks/naive_cdpc/${item.task}/${item.seed}.ipynb:
           persist: true
     metrics:
-      - metrics/cdpc/${item.task}/seed${item.seed}/naive.json:
+      - metrics/cdpc/${item.task}/seed${item.seed}/naive_cdpc.json:
           cache: false
           persist: true
-      - metrics/cdpc/${item.task}/seed${item.seed}/naive_returns.csv:
+      - metrics/cdpc/${item.task}/seed${item.seed}/naive_cdpc_returns.csv:
           cache: false
           persist: true
     plots:
-      - metrics/cdpc/${item.task}/seed${item.seed}/naive_curve.csv:
+      - metrics/cdpc/${item.task}/seed${item.seed}/naive_cdpc_curve.csv:
           cache: false
           x: iteration
           y: return_mean

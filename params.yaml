@@ -80,6 +80,8 @@ decoder:              # the state decoder, L_pref + beta_dcc L_dcc + beta_rec L_
   dcc_form: simulator         # or model: a learned source dynamics model (differentiable)
   dcc_transitions: 3200       # = 64 trajectories x 50 steps on Reacher: every decoded transition
   checkpoint_every: 50
+  hidden: 128                 # LSTM units
+  dropout: 0.1                # on the LSTM's features, in training
 
 mpc:                  # the cross-domain planner (Fig. 3)
   horizon: 20
@@ -108,6 +110,9 @@ dcc:                  # DCC (stage dcc@TASK-SEED): unsupervised correspondences;
   dynamics_weight: 100.0
   action_cycle_weight: 30.0
   checkpoint_every: 3500
+  hidden: [64, 256]           # the state map G
+  action_hidden: [64, 256]    # each action map, P and H
+  discriminator_hidden: [64, 64]
 
 cmd:                  # CMD (stage cmd@TASK-SEED), from its description; DCC's settings, as many steps
   source_model_iterations: 5000
@@ -118,6 +123,9 @@ cmd:                  # CMD (stage cmd@TASK-SEED), from its description; DCC's s
   dynamics_weight: 100.0
   action_cycle_weight: 30.0
   checkpoint_every: 3500
+  hidden: [64, 256]
+  action_hidden: [64, 256]
+  discriminator_hidden: [64, 64]
 
 dcc_check:            # stage dcc_check: DCC and CMD where there is no CII (Reacher, coordinates permuted)
   seed: 0
@@ -129,7 +137,7 @@ dcc_check:            # stage dcc_check: DCC and CMD where there is no CII (Reac
   repair_steps: 4000
   eval_episodes: 10
 
-cat:                  # CAT-TR (stage cat_tr@TASK-SEED): PPO with the TRUE target reward through pi_src
+cat_tr:                  # CAT-TR (stage cat_tr@TASK-SEED): PPO with the TRUE target reward through pi_src
   timesteps: 204800   # target interactions (CAT's code: 2e6; the paper profile's)
   n_steps: 2048
   n_epochs: 10
@@ -137,13 +145,21 @@ cat:                  # CAT-TR (stage cat_tr@TASK-SEED): PPO with the TRUE targe
   learning_rate: 0.0003
   clip_range: 0.2
   checkpoint_every: 20480
+  gamma: 0.99         # SB3's PPO defaults
+  gae_lambda: 0.95
+  encoder_hidden: [64, 64]    # G and H (tanh)
+  value_hidden: [64, 64]
+  normalizer_steps: 1000      # random-action target steps for G's input statistics, counted in the budget
+  log_std_init: 0.0
 
-naive:                # App. B / Fig. 12 (stage naive@TASK-SEED): pi_src through CDPC's decoder and an action
+naive_cdpc:                # App. B / Fig. 12 (stage naive_cdpc@TASK-SEED): pi_src through CDPC's decoder and an action
   iterations: 1000    # encoder trained by preference consistency against the SAC-Off-RM reward model
   batch_pairs: 32
   lr: 0.001
   checkpoint_every: 100
   source_pairs: 5000
+  hidden: [64, 64]    # the action encoder psi
+  equal_threshold: 0.0
 
 evaluation:           # true target return on fresh initial states (never the data's)
   episodes: 20

@@ -7,28 +7,32 @@ sizes on Reacher -> Reacher-3joints: 32 labelled pairs of 50-step target traject
 by the LSTM decoder (hidden 128), L_pref on their source returns, L_dcc on all 3,200 decoded
 transitions with pi_src's actions (an SB3 SAC actor, 256x256) through either the true source
 simulator (mujoco.rollout) or a learned source model (5 members of 3 x 200, frozen), L_rec
-through the encoder, one backward pass and one Adam step on decoder and encoder.
-Data and weights are random: only the time matters. Mean wall time of --iterations steps
-after 3 warm-up steps. The authors' code: 0.94 s an iteration on this machine (DESIGN.md).
+through the encoder, one backward pass and one Adam step on decoder and encoder; the rest of
+the settings are params.yaml's decoder section. Data and weights are random: only the time
+matters. Mean wall time of --iterations steps after 3 warm-up steps. The authors' code: 0.94 s an iteration on this machine (DESIGN.md).
 Prints a markdown table.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
 from stable_baselines3 import SAC
 
-from cdpc.data import PreferenceSettings, TargetDataset, make_preferences
-from cdpc.decoder_training import DecoderSettings, source_side, train_decoder
+from cdpc import config
+from cdpc.data import TargetDataset, make_preferences
+from cdpc.decoder_training import source_side, train_decoder
 from cdpc.envs import make_env, pair
 from cdpc.models import EnsembleDynamics
 
 EPISODES, STEPS = 400, 50
+PARAMS = config.load(Path(__file__).resolve().parents[1] / "params.yaml")
 
 
 def reacher_data(rng: np.random.Generator) -> tuple[TargetDataset, object]:
@@ -46,16 +50,17 @@ def reacher_data(rng: np.random.Generator) -> tuple[TargetDataset, object]:
     dataset = TargetDataset(env_id="cdpc/Reacher-3joints-v0", observations=np.array(observations, np.float32),
                             actions=np.array(actions), terminations=np.zeros(n, bool), truncations=np.zeros(n, bool),
                             episode_lengths=np.full(EPISODES, STEPS))
-    labels = make_preferences(rng.standard_normal(EPISODES), PreferenceSettings(n_pairs=2000))
+    labels = make_preferences(rng.standard_normal(EPISODES), dataclasses.replace(
+        PARAMS.preferences, n_pairs=2000, n_heldout_pairs=0, heldout_fraction=0.0, seed=0))
     return dataset, labels
 
 
 def seconds_per_iteration(dataset, labels, side, dcc_form: str, iterations: int) -> float:
     warmup = 3
-    settings = DecoderSettings(iterations=warmup, checkpoint_every=10_000, dcc_form=dcc_form)
+    settings = dataclasses.replace(PARAMS.decoder, iterations=warmup, checkpoint_every=10_000, dcc_form=dcc_form)
     with tempfile.TemporaryDirectory() as tmp:
         train_decoder(dataset, labels, side, settings, tmp, seed=0, progress=False)
-    settings = DecoderSettings(iterations=iterations, checkpoint_every=10_000, dcc_form=dcc_form)
+    settings = dataclasses.replace(settings, iterations=iterations)
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
         train_decoder(dataset, labels, side, settings, tmp, seed=0, progress=False)

@@ -4,18 +4,19 @@
                                              [--device cpu|cuda]
 
 A control step = everything the agent does between observing s_t and acting, at h = 20 on
-Reacher-3joints sizes (target state 13, action 3; source state 10, source action 2):
+Reacher-3joints sizes (target state 13, action 3; source state 10, source action 2): the agent
+the pipeline runs, `cdpc.mpc.CrossDomainMPC.plan`, with the planners of `cdpc.mpc.make_planner`
+(random shooting: the paper's closed-loop candidates, noise on every action), on the fast path
+of `cdpc.imagination.Imagination` (the models' inference forms, one LSTM call):
 - the BC policy (MLP 64-128-64-32 GELU, tanh) rolled through the learned dynamics (the nominal
   sequence, or for the paper's planner the m noisy closed-loop candidates);
-- the cross-domain score: the m candidates through the dynamics (an ensemble of 5 MLPs, each
-  `--layers` hidden layers of `--hidden` (default 5 x 250), ReLU, predicting state deltas; each candidate is propagated by
+- the candidates through the dynamics (an ensemble of 5 MLPs, each `--layers` hidden layers of
+  `--hidden` (default 5 x 250), ReLU, predicting state deltas; each candidate is propagated by
   one member, members batched in one bmm), decoded by a 1-layer LSTM(128) + MLP 128-64-10, and
-  scored by the torch Reacher source reward with zero source actions (cdpc.mpc.cross_domain_score).
-The models are the project's own (cdpc.models) with random weights: only the time matters. Median wall time of --repeats steps after warm-up.
-Rows marked "agent" time the agent the pipeline runs, `cdpc.mpc.CrossDomainMPC.plan`, on its
-fast path (`cdpc.imagination.Imagination`: weights read out once, normalisers folded, one
-LSTM call), with the planners of `cdpc.mpc.make_planner` (random shooting: noise on every
-action). `--hidden 200 --layers 3` gives the default profile's dynamics model.
+  scored by the decoded source return (torch Reacher source reward, zero source actions).
+The models are the project's own (cdpc.models) with random weights: only the time matters.
+Median wall time of --repeats steps after warm-up. `--hidden 200 --layers 3` gives the default
+profile's dynamics model.
 Targets (issue 5): <= 5 ms at m = 50, <= 20 ms at m = 1000 (the authors' code: 237 ms at m = 50).
 A second table times the planners alone on a toy score (-|actions|², no models): the
 planners' own overhead, separated from the cost of the models they call.
@@ -33,28 +34,11 @@ import statistics
 import time
 
 import torch
-from cdpc import mpc
+from cdpc import config, mpc
 from cdpc.envs.source_rewards import reacher_reward
 from cdpc.models import BCPolicy, EnsembleDynamics, EnsembleLinear, StateDecoder
 
 D_TAR, A_TAR, D_SRC, A_SRC, HORIZON, MEMBERS = 13, 3, 10, 2, 20, 5
-
-
-class SpreadDynamics:
-    """The project's EnsembleDynamics as the planners use it: candidate i by member i mod M."""
-
-    def __init__(self, layers: int, hidden: int, device: torch.device):
-        self.model = EnsembleDynamics(D_TAR, A_TAR, members=MEMBERS, hidden=hidden, layers=layers).to(device).eval()
-
-    def step(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        return self.model.predict(states, actions, member="spread")
-
-    def rollout(self, state: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """Target trajectories [N, h+1, d] from one state [d] under actions [N, h, a]."""
-        states = [state.expand(actions.shape[0], -1)]
-        for t in range(actions.shape[1]):
-            states.append(self.step(states[-1], actions[:, t]))
-        return torch.stack(states, 1)
 
 
 def median_ms(run, repeats: int, warmup: int = 3, device: torch.device = torch.device("cpu")) -> float:
@@ -91,25 +75,10 @@ def matmul_rate(threads: int, device: torch.device, size: int = 2048, repeats: i
     return size ** 3 / (median_ms(lambda: a @ b, repeats, warmup=3, device=device) / 1e3)
 
 
-def control_step(name: str, samples: int, state, dynamics, decoder, policy, planner) -> torch.Tensor:
-    """One MPC step from observation to action, the way the agent will run it."""
-    if name == "random shooting (closed-loop BC, paper)":
-        proposal = mpc.closed_loop_proposal(state, policy, dynamics.step, HORIZON, noise_std=0.01,
-                                            generator=planner._generator(state.device))
-        # the candidates' target states come from sampling: one model rollout, not two
-        score = mpc.cross_domain_score(state, proposal.rollout, decoder, reacher_reward, A_SRC)
-        return planner.plan(None, score, sample_sequences=proposal)
-    score = mpc.cross_domain_score(state, dynamics.rollout, decoder, reacher_reward, A_SRC)
-    nominal = mpc.closed_loop_proposal(state, policy, dynamics.step, HORIZON, noise_std=0.0)(1)[0]
-    return planner.plan(nominal, score)
-
-
-def make_planner(name: str, samples: int, iterations: int) -> mpc.Planner:
-    if name.startswith("random shooting"):
-        return mpc.RandomShooting(HORIZON, samples, noise_std=0.01, noise_on="first")
-    if name.startswith("CEM"):
-        return mpc.CEM(HORIZON, samples, elites=max(1, samples // 10), iterations=iterations)
-    return mpc.MPPI(HORIZON, samples, iterations=iterations)
+def settings(samples: int, iterations: int) -> config.MPCParams:
+    """The params `mpc` section of a benchmark row: noise on every action, CEM elites m/10."""
+    return config.MPCParams(horizon=HORIZON, samples=samples, noise_std=0.1, noise_on="all", iterations=iterations,
+                            elites=max(1, samples // 10), init_std=0.3, temperature=1.0)
 
 
 def main() -> None:
@@ -127,55 +96,46 @@ def main() -> None:
     device = torch.device(args.device)
 
     torch.manual_seed(0)
-    dynamics = SpreadDynamics(args.layers, args.hidden, device)
+    dynamics = EnsembleDynamics(D_TAR, A_TAR, members=MEMBERS, hidden=args.hidden, layers=args.layers).to(device).eval()
     decoder, policy = StateDecoder(D_TAR, D_SRC).to(device).eval(), BCPolicy(D_TAR, A_TAR).to(device).eval()
     state = torch.randn(D_TAR, device=device)
-    names = ["random shooting (closed-loop BC, paper)", "random shooting (open-loop)",
-             f"CEM ({args.iterations} iterations)", f"MPPI ({args.iterations} iterations)"]
+    low, high = -torch.ones(A_TAR), torch.ones(A_TAR)
+
+    def table(title: str, cell) -> None:
+        print(f"{title}\n")
+        print("| planner | m | " + " | ".join(f"{t} thread{'s' * (t > 1)}" for t in args.threads) + " |")
+        print("|---|---|" + "---|" * len(args.threads))
+        for planner_name in mpc.PLANNERS:
+            for samples in args.samples:
+                cells = []
+                for threads in args.threads:
+                    torch.set_num_threads(threads)
+                    planner = mpc.make_planner(planner_name, settings(samples, args.iterations), action_low=low,
+                                               action_high=high, seed=0)
+                    cells.append(cell(planner))
+                print(f"| {planner_name} | {samples} | " + " | ".join(cells) + " |", flush=True)
 
     print(f"device: {device}; dynamics: {MEMBERS} members x {args.layers} hidden layers of {args.hidden}; "
-          f"h = {HORIZON}; median of {args.repeats} control steps (ms)\n")
-    print("| planner | m | " + " | ".join(f"{t} thread{'s' * (t > 1)}" for t in args.threads) + " |")
-    print("|---|---|" + "---|" * len(args.threads))
-    for name in names:
-        for samples in args.samples:
-            cells = []
-            for threads in args.threads:
-                torch.set_num_threads(threads)
-                planner = make_planner(name, samples, args.iterations)
-                with torch.inference_mode():
-                    ms = median_ms(lambda: control_step(name, samples, state, dynamics, decoder, policy, planner),
-                                   args.repeats, device=device)
-                cells.append(f"{ms:.1f}")
-            print(f"| {name} | {samples} | " + " | ".join(cells) + " |", flush=True)
-    for planner_name in mpc.PLANNERS:
-        for samples in args.samples:
-            cells = []
-            for threads in args.threads:
-                torch.set_num_threads(threads)
-                planner = mpc.make_planner(planner_name, horizon=HORIZON, samples=samples, action_low=-1.0,
-                                           action_high=1.0, seed=0, iterations=args.iterations)
-                agent = mpc.CrossDomainMPC(planner, policy, dynamics.model, decoder, reacher_reward, A_SRC,
-                                           noise_std=0.1, noise_on="all")
-                cells.append(f"{median_ms(lambda: agent.plan(state), args.repeats, device=device):.1f}")
-            print(f"| agent: {planner_name} | {samples} | " + " | ".join(cells) + " |", flush=True)
+          f"h = {HORIZON}; CEM/MPPI: {args.iterations} iterations of m samples\n")
 
-    print(f"\nplanners alone, toy score -|actions|^2 (ms)\n")
-    print("| planner | m | " + " | ".join(f"{t} thread{'s' * (t > 1)}" for t in args.threads) + " |")
-    print("|---|---|" + "---|" * len(args.threads))
+    def agent_step(planner) -> str:
+        agent = mpc.CrossDomainMPC(planner, policy, dynamics, decoder, reacher_reward, A_SRC)
+        with torch.inference_mode():
+            return f"{median_ms(lambda: agent.plan(state), args.repeats, device=device):.1f}"
+
+    table("one control step of the agent (ms)", agent_step)
+
     nominal = torch.zeros(HORIZON, A_TAR, device=device)
-    for name in names[1:]:
-        for samples in args.samples:
-            cells = []
-            for threads in args.threads:
-                torch.set_num_threads(threads)
-                planner = make_planner(name, samples, args.iterations)
-                ms = median_ms(lambda: planner.plan(nominal, lambda actions: -actions.square().sum((-2, -1))),
-                               args.repeats, device=device)
-                cells.append(f"{ms:.2f}")
-            print(f"| {name} | {samples} | " + " | ".join(cells) + " |", flush=True)
+    noise_only = lambda noise: noise.to(device)  # noqa: E731  (random shooting's candidates: the noise itself)
 
-    per_candidate = multiply_adds_per_candidate(policy, dynamics.model, decoder, HORIZON)
+    def planner_alone(planner) -> str:
+        toy = lambda actions: -actions.square().sum((-2, -1))  # noqa: E731
+        return f"{median_ms(lambda: planner.plan(nominal, toy, noise_only), args.repeats, device=device):.2f}"
+
+    print()
+    table("planners alone, toy score -|actions|^2 (ms)", planner_alone)
+
+    per_candidate = multiply_adds_per_candidate(policy, dynamics, decoder, HORIZON)
     rates = {threads: matmul_rate(threads, device) for threads in args.threads}
     print(f"\ncompute floor of one paper-planner step: {per_candidate / 1e6:.2f} M multiply-adds a candidate; "
           "fp32 matrix-product rate here: " + ", ".join(f"{2 * r / 1e9:.0f} GFLOP/s with {t}" for t, r in rates.items())

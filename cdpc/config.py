@@ -21,6 +21,7 @@ import copy
 import dataclasses
 import difflib
 import math
+import re
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -84,8 +85,16 @@ def real(minimum: float = 0.0, *, strict: bool = False) -> Rule:
     return Rule((int, float), f"a finite number >= {minimum}", lambda v: math.isfinite(v) and v >= minimum)
 
 
+def finite() -> Rule:
+    return Rule((int, float), "a finite number", math.isfinite)
+
+
 def probability() -> Rule:
     return Rule((int, float), "a probability in [0, 1]", lambda v: 0.0 <= v <= 1.0)
+
+
+def rate() -> Rule:
+    return Rule((int, float), "a number in [0, 1)", lambda v: 0.0 <= v < 1.0)
 
 
 def share() -> Rule:
@@ -206,7 +215,7 @@ class SACParams:
     buffer_size: int = param(integer(1), "replay buffer capacity in transitions")
     learning_starts: int = param(integer(0), "random steps before the first update")
     gamma: float = param(probability(), "discount")
-    tau: float = param(share(), "target network soft-update rate (SACSettings: 0 < tau <= 1)")
+    tau: float = param(share(), "target network soft-update rate")
     train_freq: int = param(integer(1), "env steps between updates")
     gradient_steps: int = param(integer(1), "gradient steps per update")
 
@@ -237,6 +246,9 @@ class DataParams:
                                                    "(0: the env's own)")
 
 
+TEACHERS = ("deterministic", "bradley_terry")
+
+
 @dataclass(frozen=True)
 class PreferenceParams:
     """The scripted teacher's labels over pairs of D_tar trajectories."""
@@ -245,14 +257,15 @@ class PreferenceParams:
     n_pairs: int = param(integer(1), "labelled training pairs")
     n_heldout_pairs: int = param(integer(1), "labelled held-out pairs (preference accuracy, App. C.3)")
     heldout_fraction: float = param(open_share(), "share of trajectories reserved for held-out pairs "
-                                                  "(PreferenceSettings: < 1; > 0 as there are held-out pairs)")
-    teacher: str = param(one_of("deterministic", "bradley_terry"), "how a pair is labelled from true returns")
+                                                  "(< 1; > 0 as there are held-out pairs)")
+    teacher: str = param(one_of(*TEACHERS), "how a pair is labelled from true returns")
     temperature: float = param(real(0.0, strict=True), "Bradley-Terry temperature")
     flip_ratio: float = param(probability(), "share of labels flipped (Fig. 10: beta)")
     equal_threshold: float = param(real(0.0), "return gap at or below which a pair is labelled equal")
 
 
 PLANNERS = ("random_shooting", "cem", "mppi")
+NOISE_ON = ("first", "all")  # where the random-shooting noise goes: the first action (authors) or all
 DCC_FORMS = ("simulator", "model")
 
 
@@ -283,6 +296,8 @@ class DecoderParams:
     dcc_form: str = param(one_of(*DCC_FORMS), "L_dcc through the true source simulator or a learned model")
     dcc_transitions: int = param(integer(1), "decoded transitions per step in L_dcc (subsampled from the batch)")
     checkpoint_every: int = param(integer(1), "steps between decoder checkpoints (the curve of Fig. 6)")
+    hidden: int = param(integer(1), "units of the decoder's LSTM")
+    dropout: float = param(rate(), "dropout on the LSTM's features while training")
 
 
 @dataclass(frozen=True)
@@ -292,7 +307,7 @@ class MPCParams:
     horizon: int = param(integer(1), "h, steps of each imagined trajectory (authors: 20)")
     samples: int = param(integer(1), "m, candidate sequences a step (authors: 50)")
     noise_std: float = param(real(0.0), "std of the Gaussian noise on the BC actions (authors: 0.01)")
-    noise_on: str = param(one_of("first", "all"), "noise on the first action only (authors) or on all")
+    noise_on: str = param(one_of(*NOISE_ON), "noise on the first action only (authors) or on all")
     iterations: int = param(integer(1), "CEM / MPPI iterations a step")
     elites: int = param(integer(1), "CEM elites")
     init_std: float = param(real(0.0, strict=True), "CEM initial std, MPPI noise std (actions in [-1, 1])")
@@ -334,6 +349,9 @@ class DCCParams:
     dynamics_weight: float = param(real(0.0), "weight of the dynamics cycle L1 (authors: 100)")
     action_cycle_weight: float = param(real(0.0), "weight of the action cycle L1 (authors: 30)")
     checkpoint_every: int = param(integer(1), "steps between checkpoints of the maps (the curve of Fig. 6)")
+    hidden: list = param(positive_ints(), "hidden widths of the state map G (authors: 64, 256)")
+    action_hidden: list = param(positive_ints(), "hidden widths of each action map P and H")
+    discriminator_hidden: list = param(positive_ints(), "hidden widths of the discriminator")
 
 
 @dataclass(frozen=True)
@@ -362,6 +380,9 @@ class CMDParams:
     dynamics_weight: float = param(real(0.0), "weight of the dynamics cycle L1")
     action_cycle_weight: float = param(real(0.0), "weight of the action cycle L1")
     checkpoint_every: int = param(integer(1), "steps between checkpoints of the maps (the curve of Fig. 6)")
+    hidden: list = param(positive_ints(), "hidden widths of the state map G (DCC's)")
+    action_hidden: list = param(positive_ints(), "hidden widths of each action map P and H (DCC's)")
+    discriminator_hidden: list = param(positive_ints(), "hidden widths of the transition discriminator")
 
 
 @dataclass(frozen=True)
@@ -376,20 +397,30 @@ class CATParams:
     learning_rate: float = param(real(0.0, strict=True), "PPO learning rate (CAT: 3e-4)")
     clip_range: float = param(real(0.0, strict=True), "PPO clip range (CAT: 0.2)")
     checkpoint_every: int = param(integer(1), "timesteps between checkpoints of G (Fig. 6); a multiple of n_steps")
+    gamma: float = param(probability(), "PPO discount (SB3's 0.99)")
+    gae_lambda: float = param(probability(), "PPO's GAE lambda (SB3's 0.95)")
+    encoder_hidden: list = param(positive_ints(), "hidden widths (tanh) of the state encoder G and the action "
+                                                  "encoder H")
+    value_hidden: list = param(positive_ints(), "hidden widths (tanh) of the value network")
+    normalizer_steps: int = param(integer(0), "random-action target steps for G's input statistics, counted in "
+                                              "the interactions (0: no normaliser)")
+    log_std_init: float = param(finite(), "initial log-std of the Gaussian policy")
 
 
 @dataclass(frozen=True)
 class NaiveParams:
-    """The naive method of App. B (stage naive@TASK-SEED): the action encoder by preference consistency."""
+    """The naive method of App. B (stage naive_cdpc@TASK-SEED): the action encoder by preference consistency."""
 
     iterations: int = param(integer(1), "Adam steps of the action encoder")
     batch_pairs: int = param(integer(1), "labelled source pairs per step (as the decoder's 32)")
     lr: float = param(real(0.0, strict=True), "Adam learning rate (as the decoder's 1e-3)")
     checkpoint_every: int = param(integer(1), "steps between checkpoints (the curve of Fig. 12)")
     source_pairs: int = param(integer(1), "distinct pairs of source episodes labelled by their source returns")
+    hidden: list = param(positive_ints(), "hidden widths of the action encoder psi")
+    equal_threshold: float = param(real(0.0), "source return gap at or below which a source pair is labelled equal")
 
 
-# The keys each planner reads (cdpc.mpc.cross_domain_agent; tests/test_sweeps.py checks it): a
+# The keys each planner reads (cdpc.mpc.make_planner; tests/test_sweeps.py checks it): a
 # sweep of a key no method of it reads would draw flat lines and choose nothing.
 PLANNER_KEYS = {
     "random_shooting": ("horizon", "samples", "noise_std", "noise_on"),
@@ -415,11 +446,24 @@ class SweepParams:
 
 
 @dataclass(frozen=True)
-class SweepsParams:
-    """Sweeps on validation episodes (stages sweep_<name>@TASK-SEED-VALUE, sweep_figures@<name>)."""
+class NamedEntries:
+    """A section of entries under names the user chooses, each validated by `entry` (params `sweeps`).
 
-    planner_noise: SweepParams = subsection(SweepParams, "random shooting's noise on the BC actions (mpc.noise_std)")
-    planner_init_std: SweepParams = subsection(SweepParams, "CEM's and MPPI's sampling std (mpc.init_std)")
+    Adding an entry is data: a name (it becomes part of stage names and paths, so lowercase
+    letters, digits and _), and its keys.
+    """
+
+    entry: type
+    doc: str
+
+    @property
+    def __doc__(self) -> str:  # the first line names the section in "missing section" errors
+        return self.doc
+
+
+SWEEPS = NamedEntries(SweepParams, "Sweeps on validation episodes (stages sweep_<name>@TASK-SEED-VALUE, "
+                                   "sweep_figures@<name>): each a planner key and its values")
+_ENTRY_NAME = re.compile(r"[a-z][a-z0-9_]*")
 
 
 @dataclass(frozen=True)
@@ -437,12 +481,12 @@ class Params:
     dcc: DCCParams
     cmd: CMDParams
     dcc_check: DCCCheckParams
-    cat: CATParams
-    naive: NaiveParams
-    sweeps: SweepsParams
+    cat_tr: CATParams
+    naive_cdpc: NaiveParams
+    sweeps: dict  # name -> SweepParams
 
 
-SECTIONS: dict[str, type] = {
+SECTIONS: dict[str, type | NamedEntries] = {
     "gridworld": GridworldParams,
     "study": StudyParams,
     "experts": ExpertParams,
@@ -456,9 +500,9 @@ SECTIONS: dict[str, type] = {
     "dcc": DCCParams,
     "cmd": CMDParams,
     "dcc_check": DCCCheckParams,
-    "cat": CATParams,
-    "naive": NaiveParams,
-    "sweeps": SweepsParams,
+    "cat_tr": CATParams,
+    "naive_cdpc": NaiveParams,
+    "sweeps": SWEEPS,
 }
 
 
@@ -519,6 +563,22 @@ def _parse_section(cls: type, raw: Any, where: str, source: str, partial: bool =
     return SimpleNamespace(**values) if partial else cls(**values)
 
 
+def _parse_named(spec: NamedEntries, raw: Any, where: str, source: str) -> dict:
+    if not isinstance(raw, dict) or not raw:
+        raise ParamsError(f"{source}: {where} must be a non-empty mapping of names to entries, got {raw!r}")
+    for name in raw:
+        if not isinstance(name, str) or not _ENTRY_NAME.fullmatch(name):
+            raise ParamsError(f"{source}: {where} has the name {name!r}, which is not allowed: expected lowercase "
+                              "letters, digits and _, starting with a letter (it names stages and folders)")
+    return {name: _parse_section(spec.entry, value, f"{where}.{name}", source) for name, value in raw.items()}
+
+
+def _parse_any(cls: type | NamedEntries, raw: Any, where: str, source: str, partial: bool = False) -> Any:
+    if isinstance(cls, NamedEntries):
+        return _parse_named(cls, raw, where, source)
+    return _parse_section(cls, raw, where, source, partial=partial)
+
+
 def _parse_mapping(spec: tuple[tuple[str, ...], type | Rule], raw: Any, where: str, source: str) -> dict:
     keys, value_spec = spec
     if not isinstance(raw, dict) or not raw:
@@ -546,14 +606,24 @@ def _check_consistency(params: Params, source: str) -> None:
                 f"{source}: decoder.dcc_form = 'simulator' is not allowed with study.tasks {no_simulator}: a "
                 "robosuite source cannot be set to a decoded observation; use dcc_form: model")
     _check_planner(params.mpc, source)
-    if params.cat.checkpoint_every % params.cat.n_steps:
-        raise ParamsError(f"{source}: cat.checkpoint_every = {params.cat.checkpoint_every} is not allowed: expected "
-                          f"a multiple of cat.n_steps = {params.cat.n_steps} (checkpoints fall between rollouts)")
-    if params.cat.batch_size > params.cat.n_steps:  # CATSettings: a minibatch is part of one rollout
-        raise ParamsError(f"{source}: cat.batch_size = {params.cat.batch_size} is not allowed: expected at most "
-                          f"cat.n_steps = {params.cat.n_steps}")
+    for name, check in SECTION_CHECKS.items():
+        check(getattr(params, name), source)
     _check_pair_counts(params, source)
     _check_sweeps(params, source)
+
+
+def _check_cat(cat: CATParams, source: str) -> None:
+    """Across CAT's keys: checkpoints fall between rollouts, and a minibatch is part of one."""
+    if cat.checkpoint_every % cat.n_steps:
+        raise ParamsError(f"{source}: cat_tr.checkpoint_every = {cat.checkpoint_every} is not allowed: expected "
+                          f"a multiple of cat_tr.n_steps = {cat.n_steps} (checkpoints fall between rollouts)")
+    if cat.batch_size > cat.n_steps:
+        raise ParamsError(f"{source}: cat_tr.batch_size = {cat.batch_size} is not allowed: expected at most "
+                          f"cat_tr.n_steps = {cat.n_steps}")
+
+
+# Checks across the keys of one section: `parse` runs them, and `validate_section` on a whole section.
+SECTION_CHECKS: dict[str, Callable[[Any, str], None]] = {"cat_tr": _check_cat}
 
 
 def _check_planner(mpc: MPCParams, source: str) -> None:
@@ -568,7 +638,7 @@ def _pairs(m: int) -> int:
 
 
 def _check_pair_counts(params: Params, source: str) -> None:
-    """Pairs that no dataset of the configured size can hold (cdpc.data.make_preferences, naive).
+    """Pairs that no dataset of the configured size can hold (cdpc.data.make_preferences, naive_cdpc).
 
     A dataset of T transitions has at most T episodes, and the trajectories on each side of
     the held-out split grow with the episode count: what fails at T episodes fails for any
@@ -585,15 +655,15 @@ def _check_pair_counts(params: Params, source: str) -> None:
                               f"the distinct pairs of the at most {m} trajectories on its side of the split "
                               f"(data.transitions = {n}, heldout_fraction = {p.heldout_fraction})")
     most = _pairs(params.data.source_transitions)
-    if params.naive.source_pairs > most:
-        raise ParamsError(f"{source}: naive.source_pairs = {params.naive.source_pairs} is not allowed: expected at "
+    if params.naive_cdpc.source_pairs > most:
+        raise ParamsError(f"{source}: naive_cdpc.source_pairs = {params.naive_cdpc.source_pairs} is not allowed: expected at "
                           f"most {most}, the distinct pairs of at most data.source_transitions = "
                           f"{params.data.source_transitions} source episodes")
 
 
 def sweeps(params: Params) -> dict[str, SweepParams]:
     """Every sweep of params `sweeps`, by name."""
-    return {f.name: getattr(params.sweeps, f.name) for f in dataclasses.fields(params.sweeps)}
+    return dict(params.sweeps)
 
 
 def value_of(params: Params, key: str) -> Any:
@@ -663,7 +733,7 @@ def parse(raw: Any, source: str = "params.yaml") -> Params:
     for name, cls in SECTIONS.items():
         if name not in raw:
             raise ParamsError(f"{source}: missing section {name!r} ({cls.__doc__.splitlines()[0]})")
-        parsed[name] = _parse_section(cls, raw[name], name, source)
+        parsed[name] = _parse_any(cls, raw[name], name, source)
     params = Params(**parsed)
     _check_consistency(params, source)
     return params
@@ -767,7 +837,22 @@ def load_raw(path: str | Path = "params.yaml", profile: str | None = None) -> di
 
 def load(path: str | Path = "params.yaml", profile: str | None = None) -> Params:
     source = str(path) if profile in (None, "default") else f"{path} + profile {profile}"
-    return parse(load_raw(path, profile), source)
+    params = parse(load_raw(path, profile), source)
+    pipeline = Path(path).parent / "dvc.yaml"
+    if pipeline.is_file():
+        check_sweep_stages(params, read_yaml(pipeline), source)
+    return params
+
+
+def check_sweep_stages(params: Params, pipeline: Any, source: str) -> None:
+    """Every sweep has its block in dvc.yaml (DVC's matrix cannot take a sweep's axes from its
+    name): a sweep without one would run nothing; a misspelled name is named here."""
+    stages = pipeline.get("stages", {}) if isinstance(pipeline, dict) else {}
+    declared = [name[len("sweep_"):] for name in stages if name.startswith("sweep_") and name != "sweep_figures"]
+    for name in params.sweeps:
+        if name not in declared:
+            raise ParamsError(f"{source}: sweeps.{name} has no stage sweep_{name} in dvc.yaml{_suggest(name, declared)}; "
+                              "a sweep needs its block there (docs/extending.md)")
 
 
 def section_dict(params: Params, section: str) -> dict:
@@ -777,13 +862,28 @@ def section_dict(params: Params, section: str) -> dict:
 def validate_section(section: str, values: dict, partial: bool = False) -> Any:
     """Validate one section given as keyword values (the notebooks' parameters cell).
 
-    partial=True checks only the keys given and returns them as a namespace: for a
-    notebook that receives part of a section.
+    Returns the section's dataclass, which is what the library takes. partial=True checks
+    only the keys given and returns them as a namespace: for a notebook that receives part
+    of a section.
     """
+    source = "notebook parameters"
     cls = SECTIONS.get(section)
     if cls is None:
         raise ParamsError(f"unknown section {section!r}; allowed sections: {', '.join(SECTIONS)}")
-    return _parse_section(cls, values, section, "notebook parameters", partial=partial)
+    parsed = _parse_any(cls, values, section, source, partial=partial)
+    if not partial and section in SECTION_CHECKS:
+        SECTION_CHECKS[section](parsed, source)
+    return parsed
+
+
+def validate_study(tasks: list[str], seeds: list[int]) -> StudyParams:
+    """Check that the notebook's tasks and seeds are ones the study allows (as `study` would)."""
+    return validate_section("study", {"tasks": task_envs(tasks), "seeds": seeds})
+
+
+def validate_run(task: str, seed: int) -> StudyParams:
+    """Check a notebook's one task and learning seed (as `study.tasks` and `study.seeds` would)."""
+    return validate_study([task], [seed])
 
 
 def _env_id(key: str, role: str, known: tuple[str, ...]) -> str:

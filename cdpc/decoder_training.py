@@ -14,10 +14,9 @@ One Adam step, in the order the paper writes it:
 
 `use_preferences=False` is the ablation of Fig. 7: the same loop without step 3.
 
-The source return of a decoded trajectory uses zero source actions, as the planner's score
-does (`cdpc.mpc.cross_domain_score`): there is no action correspondence, so the control cost
-is left out of both, and what the decoder is trained to rank is exactly what the planner
-maximises.
+The source return of a decoded trajectory is `cdpc.returns.decoded_source_return`, the
+function the planner's score uses too: what the decoder is trained to rank is exactly what
+the planner maximises.
 
 Checkpoints: the decoder at iteration 0 (untrained) and every `checkpoint_every` iterations
 (the curve of Fig. 6), plus a resumable training state; a killed run resumes where it was.
@@ -36,41 +35,13 @@ import torch
 from tqdm.auto import tqdm
 
 from cdpc import losses
-from cdpc.data import PreferenceLabels, TargetDataset
+from cdpc.config import DCC_FORMS, DecoderParams
+from cdpc.data import PaddedEpisodes, PreferenceLabels, TargetDataset
 from cdpc.models import Normalizer, StateDecoder, StateEncoder
+from cdpc.returns import decoded_source_return
 from cdpc.resume import LOG_FILE, resume_or_start, write_log, write_state
 
-DCC_FORMS = ("simulator", "model")
 LOG_COLUMNS = ("iteration", "loss", "pref", "dcc", "rec", "batch_pref_accuracy")
-
-
-@dataclass(frozen=True)
-class DecoderSettings:
-    """Hyperparameters of decoder training (defaults: the authors')."""
-
-    iterations: int = 500
-    batch_pairs: int = 32
-    lr: float = 1e-3
-    gamma: float = 0.99
-    beta_dcc: float = 0.1
-    beta_rec: float = 0.3
-    dcc_form: str = "simulator"
-    dcc_transitions: int = 3200
-    checkpoint_every: int = 50
-    use_preferences: bool = True
-    hidden: int = 128
-    dropout: float = 0.1
-
-    def __post_init__(self):
-        for name in ("iterations", "batch_pairs", "dcc_transitions", "checkpoint_every", "hidden"):
-            if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
-                raise ValueError(f"{name} must be a positive integer, got {getattr(self, name)!r}")
-        if self.dcc_form not in DCC_FORMS:
-            raise ValueError(f"dcc_form must be one of {', '.join(DCC_FORMS)}, got {self.dcc_form!r}")
-        if not self.lr > 0 or not 0 <= self.gamma <= 1 or self.beta_dcc < 0 or self.beta_rec < 0:
-            raise ValueError(f"need lr > 0, gamma in [0, 1], betas >= 0; got {self}")
-        if not 0 <= self.dropout < 1:
-            raise ValueError(f"dropout must be in [0, 1), got {self.dropout}")
 
 
 @dataclass(frozen=True)
@@ -124,40 +95,7 @@ def source_side(pair, source_expert, source_states, dcc_form: str, source_dynami
                       action_dim=pair.source_act_dim, state_normalizer=Normalizer.from_data(source_states))
 
 
-class PaddedEpisodes:
-    """Every episode of D_tar as one tensor [E, T_max + 1, d], padded by repeating the last state.
-
-    The decoder is a causal LSTM, so padding after an episode's end never changes the
-    decoding of its real steps; `mask` [E, T_max] marks the real transitions.
-    """
-
-    def __init__(self, dataset: TargetDataset):
-        lengths = np.asarray(dataset.episode_lengths)
-        t_max = int(lengths.max())
-        # episode i's observations start at row episode_starts[i] + i of the flat layout;
-        # steps past its end point at its last observation
-        first = dataset.episode_starts + np.arange(dataset.n_episodes)
-        rows = first[:, None] + np.minimum(np.arange(t_max + 1)[None, :], lengths[:, None])
-        self.observations = torch.as_tensor(dataset.observations[rows], dtype=torch.float32)
-        self.lengths = torch.as_tensor(lengths.copy())
-        self.mask = torch.arange(t_max)[None, :] < self.lengths[:, None]
-
-    def __len__(self) -> int:
-        return len(self.lengths)
-
-
-def decoded_returns(decoded: torch.Tensor, mask: torch.Tensor, source_reward: Callable, source_action_dim: int,
-                    gamma: float) -> torch.Tensor:
-    """Discounted source return of decoded trajectories [B, T+1, d_src] over their real steps.
-
-    Zero source actions (no action correspondence; the planner scores the same way).
-    """
-    actions = decoded.new_zeros(*decoded.shape[:-2], decoded.shape[-2] - 1, source_action_dim)
-    rewards = source_reward(decoded[..., :-1, :], actions, decoded[..., 1:, :])
-    return losses.discounted_return(rewards * mask.to(rewards.dtype), gamma)
-
-
-def new_decoder(dataset: TargetDataset, source_state_normalizer: Normalizer, settings: DecoderSettings,
+def new_decoder(dataset: TargetDataset, source_state_normalizer: Normalizer, settings: DecoderParams,
                 seed: int) -> tuple[StateDecoder, StateEncoder]:
     """Decoder and encoder with the data's statistics, initialised from `seed`."""
     target_normalizer = Normalizer.from_data(dataset.observations)
@@ -174,6 +112,14 @@ def _copy(normalizer: Normalizer) -> Normalizer:
     return Normalizer(normalizer.dim, normalizer.mean.clone(), normalizer.std.clone(), normalizer.min_std)
 
 
+def _run_settings(settings: DecoderParams, use_preferences: bool) -> dict:
+    """The settings a training state is matched by: the section's keys with use_preferences
+    before hidden and dropout (the order a state file has always held them in)."""
+    values = asdict(settings)
+    model = {name: values.pop(name) for name in ("hidden", "dropout")}
+    return {**values, "use_preferences": use_preferences, **model}
+
+
 def checkpoint_path(out_dir: str | Path, iteration: int) -> Path:
     return Path(out_dir) / "checkpoints" / f"decoder_{iteration:05d}.pt"
 
@@ -183,11 +129,12 @@ def checkpoint_iterations(out_dir: str | Path) -> list[int]:
     return sorted(int(p.stem.split("_")[1]) for p in (Path(out_dir) / "checkpoints").glob("decoder_*.pt"))
 
 
-def train_decoder(dataset: TargetDataset, labels: PreferenceLabels, source: SourceSide, settings: DecoderSettings,
-                  out_dir: str | Path, *, seed: int, progress: bool = True) -> Path:
+def train_decoder(dataset: TargetDataset, labels: PreferenceLabels, source: SourceSide, settings: DecoderParams,
+                  out_dir: str | Path, *, seed: int, use_preferences: bool = True, progress: bool = True) -> Path:
     """Train φθ⁻¹ (and φω) by Eq. 5; write checkpoints to `out_dir`; return the final decoder's path.
 
     labels: the *training* pairs (`PreferenceLabels.train()`), indexing D_tar's episodes.
+    use_preferences: False for the ablation without L_pref (the decoder variant no_pref, Fig. 7).
     Resumes from `out_dir`'s training state if one with the same settings and seed exists.
     """
     if not isinstance(dataset, TargetDataset):
@@ -199,7 +146,7 @@ def train_decoder(dataset: TargetDataset, labels: PreferenceLabels, source: Sour
         raise ValueError(f"the labels index {labels.n_trajectories} trajectories, D_tar has {dataset.n_episodes}")
     out_dir = Path(out_dir)
     (out_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
-    run_id = {"settings": asdict(settings), "seed": seed, "pairs": labels.content_hash(),
+    run_id = {"settings": _run_settings(settings, use_preferences), "seed": seed, "pairs": labels.content_hash(),
               "episodes": dataset.n_episodes, "transitions": dataset.n_transitions}
 
     episodes = PaddedEpisodes(dataset)
@@ -224,7 +171,7 @@ def train_decoder(dataset: TargetDataset, labels: PreferenceLabels, source: Sour
         mask = episodes.mask[trajectories]  # [2B, T]
         decoded = decoder(target)  # [2B, T+1, d_src]
 
-        returns = decoded_returns(decoded, mask, source.reward, source.action_dim, settings.gamma)
+        returns = decoded_source_return(decoded, source.reward, source.action_dim, settings.gamma, mask)
         returns_first, returns_second = returns.chunk(2)
         pref = losses.preference_loss(returns_first, returns_second, label[rows])
 
@@ -241,7 +188,7 @@ def train_decoder(dataset: TargetDataset, labels: PreferenceLabels, source: Sour
 
         rec = losses.reconstruction_loss(encoder(decoded[b, t]), target[b, t], scale=target_scale)
         loss = losses.total_loss(pref, dcc, rec, beta_dcc=settings.beta_dcc, beta_rec=settings.beta_rec,
-                                 use_preferences=settings.use_preferences)
+                                 use_preferences=use_preferences)
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()

@@ -26,9 +26,9 @@ import numpy as np
 import pandas as pd
 import torch
 
-from cdpc.data import PreferenceLabels
-from cdpc.decoder_training import PaddedEpisodes, decoded_returns
+from cdpc.data import PaddedEpisodes, PreferenceLabels
 from cdpc.experts import evaluate_returns
+from cdpc.returns import decoded_source_return
 
 EVALUATION_SEED = 0
 VALIDATION_SEED = 500_000
@@ -81,7 +81,7 @@ def preference_accuracy(decoder, episodes: PaddedEpisodes, labels: PreferenceLab
     returns = []
     for rows in (first, second):
         decoded = decoder(episodes.observations[rows])
-        returns.append(decoded_returns(decoded, episodes.mask[rows], source_reward, source_action_dim, gamma))
+        returns.append(decoded_source_return(decoded, source_reward, source_action_dim, gamma, episodes.mask[rows]))
     predicted_first = (returns[0] > returns[1]).numpy()
     return float((predicted_first == (labels.label[strict] == 1)).mean())
 
@@ -104,21 +104,6 @@ def checkpoint_curve(method: str, checkpoints: Iterable[tuple[int, object]], val
     if not rows:
         raise ValueError(f"no checkpoints of {method!r} to draw a curve from")
     return pd.DataFrame(rows)
-
-
-def returns_table(returns: dict[str, np.ndarray]) -> pd.DataFrame:
-    """Per-episode returns of each method, tidy: method, episode, return (the metrics' CSV layout)."""
-    return pd.DataFrame([{"method": method, "episode": episode, "return": float(value)}
-                         for method, values in returns.items() for episode, value in enumerate(values)])
-
-
-def method_metrics(returns: dict[str, np.ndarray], **extra: dict[str, dict]) -> dict[str, dict]:
-    """{method: {return_mean, return_std, **extra[name][method]}} for a stage's metrics JSON."""
-    metrics = {m: {"return_mean": float(np.mean(r)), "return_std": float(np.std(r))} for m, r in returns.items()}
-    for name, values in extra.items():
-        for method, value in values.items():
-            metrics[method][name] = value
-    return metrics
 
 
 def normalized_score(value, random_return: float, expert_return: float):

@@ -32,25 +32,22 @@ import csv
 import hashlib
 import io
 import json
-import pickle
-import re
-import zipfile
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
 import numpy as np
 import torch
 from stable_baselines3 import SAC
-from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import Logger
 from tqdm import tqdm  # plain text bar: readable in logs and in papermill's captured stderr
 
+from cdpc.config import SACParams
 from cdpc.envs import make_env
-from cdpc.io import (DIGEST_SUFFIX, CorruptFileError, read_bytes_verified, verify_file, write_bytes_verified, write_json,
-                     write_text)
+from cdpc.io import read_bytes_verified, verify_file, write_bytes_verified, write_text
+from cdpc.sb3_resume import load_sac_checkpoint, normalised_zip, read_manifest, sb3_zip_bytes, write_sac_checkpoint
 from cdpc.threads import torch_threads
 
 # Evaluation episodes are reset with seeds far from the training seed, so the eval env never
@@ -71,57 +68,8 @@ CURVE_COLUMNS = ("step", "return_mean", "return_std")
 
 
 # --------------------------------------------------------------------------------------
-# Settings and report
+# Report
 # --------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class SACSettings:
-    """SAC hyper-parameters; the defaults are the paper's (App. C.2) and SB3's otherwise.
-
-    One learning rate drives the Q networks, the policy and the entropy temperature alpha,
-    which is what SB3 does with a single `learning_rate`.
-    """
-
-    batch_size: int = 128
-    learning_rate: float = 3e-4
-    net_arch: tuple[int, ...] = (256, 256)
-    buffer_size: int = 1_000_000
-    learning_starts: int = 1000
-    gamma: float = 0.99
-    tau: float = 0.005
-    train_freq: int = 1
-    gradient_steps: int = 1
-
-    def __post_init__(self) -> None:
-        # Accept a list for net_arch (it comes back from JSON/YAML as one) but store a tuple,
-        # so that settings compare equal and stay hashable.
-        object.__setattr__(self, "net_arch", tuple(int(n) for n in self.net_arch))
-        positive = ("batch_size", "buffer_size", "train_freq", "gradient_steps")
-        for name in positive:
-            if int(getattr(self, name)) <= 0:
-                raise ValueError(f"SACSettings.{name} must be positive, got {getattr(self, name)!r}")
-        if self.learning_starts < 0:
-            raise ValueError(f"SACSettings.learning_starts must be >= 0, got {self.learning_starts!r}")
-        if not self.learning_rate > 0:
-            raise ValueError(f"SACSettings.learning_rate must be positive, got {self.learning_rate!r}")
-        if not 0 <= self.gamma <= 1 or not 0 < self.tau <= 1:
-            raise ValueError(f"SACSettings needs 0 <= gamma <= 1 and 0 < tau <= 1, got {self.gamma}, {self.tau}")
-        if not self.net_arch or min(self.net_arch) <= 0:
-            raise ValueError(f"SACSettings.net_arch must be non-empty positive sizes, got {self.net_arch!r}")
-
-    def to_dict(self) -> dict[str, Any]:
-        out = asdict(self)
-        out["net_arch"] = list(self.net_arch)
-        return out
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "SACSettings":
-        known = {f.name for f in fields(cls)}
-        unknown = set(data) - known
-        if unknown:
-            raise ValueError(f"unknown SACSettings keys {sorted(unknown)}; expected some of {sorted(known)}")
-        return cls(**data)
 
 
 @dataclass
@@ -282,7 +230,14 @@ def _training_device() -> str:
     return "cuda" if torch.cuda.is_available() else "cpu"
 
 
-def _new_model(env, sac: SACSettings, seed: int, device: str) -> SAC:
+def _sac_identity(sac: SACParams) -> dict[str, Any]:
+    """The SAC settings as a checkpoint's identity records them (JSON-plain: net_arch a list of ints)."""
+    return {**asdict(sac), "net_arch": [int(width) for width in sac.net_arch]}
+
+
+def _new_model(env, sac: SACParams, seed: int, device: str) -> SAC:
+    """SB3's SAC with params `experts.sac`: one learning rate drives the Q networks, the policy
+    and the entropy temperature alpha (SB3's single `learning_rate`)."""
     return SAC(
         "MlpPolicy",
         env,
@@ -301,145 +256,14 @@ def _new_model(env, sac: SACSettings, seed: int, device: str) -> SAC:
     )
 
 
-def _read_checkpoint_state(ckpt_dir: Path) -> dict[str, Any] | None:
-    """state.json of a checkpoint, None if there is none; a clear error if it is unreadable."""
-    state_path = ckpt_dir / STATE_FILE
-    if not state_path.exists():
-        return None
-    try:
-        state = json.loads(state_path.read_text())
-        for key in ("identity", "steps", "model_file", "buffer_file", "curve"):
-            state[key]
-    except (json.JSONDecodeError, KeyError, TypeError, UnicodeDecodeError) as err:
-        raise RuntimeError(
-            f"corrupt checkpoint state {state_path}: {err!r}. "
-            f"Delete the folder {ckpt_dir} to start this expert over."
-        ) from err
-    return state
-
-
-def _load_checkpoint(ckpt_dir: Path, state: dict[str, Any], env, device: str) -> SAC:
-    """The SAC model and replay buffer a checkpoint's state.json points to, both hash-checked."""
-    model_path = ckpt_dir / state["model_file"]
-    buffer_path = ckpt_dir / state["buffer_file"]
-    for path in (model_path, buffer_path):
-        if not path.is_file():
-            raise RuntimeError(
-                f"checkpoint file {path} named in {ckpt_dir / STATE_FILE} is missing. "
-                f"Delete the folder {ckpt_dir} to start this expert over."
-            )
-        try:
-            verify_file(path)
-        except CorruptFileError as err:
-            raise RuntimeError(f"{err}. Delete the folder {ckpt_dir} to start this expert over.") from err
-    try:
-        model = SAC.load(model_path, env=env, device=device)
-    except Exception as err:
-        raise RuntimeError(
-            f"corrupt checkpoint model {model_path}: {err!r}. Delete the folder {ckpt_dir} to start over."
-        ) from err
-    try:
-        model.load_replay_buffer(buffer_path)
-        _grow_buffer(model.replay_buffer)
-    except Exception as err:
-        raise RuntimeError(
-            f"corrupt checkpoint replay buffer {buffer_path}: {err!r}. Delete the folder {ckpt_dir} to start over."
-        ) from err
-    return model
-
-
-# What SB3 would save of an expert that holds wall-clock times or the episode in progress:
-# left out, so that the same training gives the same bytes. None of it affects learning: the
-# episode in progress is restarted at every checkpoint boundary (see `train_expert`).
 _UNSAVED = ("ep_info_buffer", "ep_success_buffer", "_last_obs", "_last_episode_starts", "_last_original_obs")
-_ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)  # zip's earliest date, for every member
-# SB3 writes a readable repr of every class attribute beside its pickle (the policy's and the
-# buffer's methods: "<function SACPolicy.forward at 0x7f...>"); the address differs in every
-# process. Loading reads the pickle alone, so the address is dropped.
-_ADDRESS = re.compile(rb" at 0x[0-9a-fA-F]+")
+"""What SB3 would save of an expert that holds wall-clock times or the episode in progress: left out,
+so that the same training gives the same bytes. None of it affects learning: the episode in
+progress is restarted at every checkpoint boundary (see `train_expert`)."""
 
 
-def sb3_zip_bytes(model: BaseAlgorithm, exclude: tuple[str, ...] = ()) -> bytes:
-    """SB3's zip of `model` (SAC, PPO), byte-deterministic for the same training.
-
-    Left out or zeroed: the start time of `learn`, the seconds in each episode's record
-    (Monitor's "t"), the members' dates and the memory addresses in the readable part of
-    "data", so a rerun, in this process or another, or a resumed run gives the same bytes
-    (and the same DVC hash). `exclude`: more attributes not to save.
-    """
-    episodes = getattr(model, "ep_info_buffer", None) or ()
-    times = [info.get("t") for info in episodes]
-    written = io.BytesIO()
-    try:
-        for info in episodes:
-            if "t" in info:
-                info["t"] = 0.0
-        model.save(written, exclude=["start_time", *exclude])
-    finally:
-        for info, t in zip(episodes, times):
-            if t is not None:
-                info["t"] = t
-    return _normalised_zip(written.getvalue())
-
-
-def _normalised_zip(data: bytes) -> bytes:
-    """An SB3 zip with every member dated _ZIP_EPOCH and no memory address in "data" (idempotent)."""
-    out = io.BytesIO()
-    with zipfile.ZipFile(io.BytesIO(data)) as source, zipfile.ZipFile(out, "w") as target:
-        for info in source.infolist():
-            member = zipfile.ZipInfo(info.filename, date_time=_ZIP_EPOCH)
-            member.compress_type, member.external_attr = info.compress_type, info.external_attr
-            content = source.read(info)
-            target.writestr(member, _ADDRESS.sub(b"", content) if info.filename == "data" else content)
-    return out.getvalue()
-
-
-# The per-transition arrays of SB3's ReplayBuffer (all of shape (buffer_size, n_envs, ...)).
-_BUFFER_ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
-
-
-def _buffer_bytes(model: SAC) -> bytes:
-    """The replay buffer pickled (as SB3's save_replay_buffer does) with only its filled rows.
-
-    SB3 pickles all buffer_size rows, filled or not: 232 MB for a 1e6 buffer on Reacher
-    after 5000 steps. Until the buffer is full, rows from `pos` on are zeros, so we cut them
-    off for the save and `_grow_buffer` restores them after loading.
-    """
-    buffer = model.replay_buffer
-    if buffer.full:
-        return pickle.dumps(buffer, protocol=pickle.HIGHEST_PROTOCOL)
-    full_arrays = {name: getattr(buffer, name) for name in _BUFFER_ARRAYS if hasattr(buffer, name)}
-    try:
-        for name, array in full_arrays.items():
-            setattr(buffer, name, array[: buffer.pos])
-        return pickle.dumps(buffer, protocol=pickle.HIGHEST_PROTOCOL)
-    finally:
-        for name, array in full_arrays.items():
-            setattr(buffer, name, array)
-
-
-def _grow_buffer(buffer) -> None:
-    """Pad a buffer saved by `_save_buffer` back to buffer_size rows of zeros."""
-    for name in _BUFFER_ARRAYS:
-        array = getattr(buffer, name, None)
-        if array is not None and len(array) < buffer.buffer_size:
-            grown = np.zeros((buffer.buffer_size, *array.shape[1:]), dtype=array.dtype)
-            grown[: len(array)] = array
-            setattr(buffer, name, grown)
-
-
-def _write_checkpoint(ckpt_dir: Path, model: SAC, state: dict[str, Any]) -> None:
-    """Save model + buffer under step-named files, then commit them by writing state.json."""
-    ckpt_dir.mkdir(parents=True, exist_ok=True)
-    step = state["steps"]
-    model_file, buffer_file = f"model_{step}.zip", f"replay_buffer_{step}.pkl"
-    write_bytes_verified(ckpt_dir / model_file, sb3_zip_bytes(model, _UNSAVED))
-    write_bytes_verified(ckpt_dir / buffer_file, _buffer_bytes(model))
-    write_json(ckpt_dir / STATE_FILE, {**state, "model_file": model_file, "buffer_file": buffer_file})
-    keep = {STATE_FILE, model_file, buffer_file} | {f"{name}{DIGEST_SUFFIX}" for name in (model_file, buffer_file)}
-    for path in ckpt_dir.iterdir():  # files of older checkpoints and of interrupted writes
-        if path.is_file() and path.name not in keep:
-            path.unlink()
+def _restart_hint(ckpt_dir: Path) -> str:
+    return f"Delete the folder {ckpt_dir} to start this expert over."
 
 
 def _curve_text(rows: list[dict[str, float]]) -> str:
@@ -469,7 +293,7 @@ def train_expert(
     total_steps: int,
     out_dir: Path,
     *,
-    sac: SACSettings,
+    sac: SACParams,
     seed: int,
     eval_every: int,
     eval_episodes: int,
@@ -504,7 +328,7 @@ def train_expert(
             raise ValueError(f"{name} must be positive, got {value!r}")
     out_dir = Path(out_dir)
     env_kwargs = dict(env_kwargs or {})
-    identity = {"env_id": env_id, "seed": int(seed), "sac": sac.to_dict(), "eval_every": int(eval_every),
+    identity = {"env_id": env_id, "seed": int(seed), "sac": _sac_identity(sac), "eval_every": int(eval_every),
                 "eval_episodes": int(eval_episodes), "checkpoint_every": int(checkpoint_every),
                 "env_kwargs": env_kwargs, "format": CHECKPOINT_FORMAT}
     ckpt_dir = Path(work_dir if work_dir is not None else out_dir / CHECKPOINT_DIR) / _digest(identity)
@@ -519,7 +343,8 @@ def train_expert(
     eval_env = make_env(env_id, **env_kwargs)
     try:
         with _torch_threads(device, torch_threads):
-            state = _read_checkpoint_state(ckpt_dir)
+            state = read_manifest(ckpt_dir, STATE_FILE, ("identity", "steps", "model_file", "buffer_file", "curve"),
+                                  _restart_hint(ckpt_dir))
             if state is not None and state["identity"] != identity:
                 raise RuntimeError(f"checkpoint {ckpt_dir} belongs to another run; delete the folder")
             if state is not None and state["steps"] > total_steps:
@@ -529,7 +354,7 @@ def train_expert(
                 model = _new_model(env, sac, seed, device)
                 resumed_from, curve = 0, []
             else:
-                model = _load_checkpoint(ckpt_dir, state, env, device)
+                model = load_sac_checkpoint(ckpt_dir, STATE_FILE, state, env, device, _restart_hint(ckpt_dir))
                 resumed_from, curve = int(state["steps"]), list(state["curve"])
                 print(f"[experts] {env_id}: resuming from step {resumed_from} of {ckpt_dir}")
 
@@ -562,8 +387,8 @@ def train_expert(
                     if steps % eval_every == 0 or steps == total_steps:
                         evaluate(steps)
                     if steps % checkpoint_every == 0:
-                        _write_checkpoint(ckpt_dir, model, {"identity": identity, "steps": steps, "curve": curve,
-                                                            "model_file": None, "buffer_file": None})
+                        write_sac_checkpoint(ckpt_dir, model, STATE_FILE,
+                                             {"identity": identity, "steps": steps, "curve": curve}, _UNSAVED)
             if not curve or curve[-1]["step"] != steps:  # resumed at total_steps: evaluate now
                 evaluate(steps)
             # The finished run is kept beside the checkpoint, then published.
@@ -578,7 +403,7 @@ def train_expert(
 def _publish(finished_dir: Path, out_dir: Path, env_id: str, steps: int, *, resumed_from: int) -> ExpertReport:
     """Copy a finished run's expert.zip and learning curve into out_dir; its report."""
     # Normalised again: a run finished by an earlier version kept the addresses SB3 writes.
-    write_bytes_verified(out_dir / MODEL_FILE, _normalised_zip(read_bytes_verified(finished_dir / MODEL_FILE)))
+    write_bytes_verified(out_dir / MODEL_FILE, normalised_zip(read_bytes_verified(finished_dir / MODEL_FILE)))
     curve_text = (finished_dir / CURVE_FILE).read_text()
     write_text(out_dir / CURVE_FILE, curve_text)
     final = list(csv.DictReader(io.StringIO(curve_text)))[-1]

@@ -3,8 +3,9 @@
     L_total = L_pref + β1·L_dcc + β2·L_rec                                  (Eq. 5)
 
 * L_pref (Eq. 2): a decoder is preference consistent when the source returns of decoded
-  trajectories keep the order of the target preferences. Bradley–Terry cross-entropy on
-  the return difference; for a strict label τ_i ≻ τ_j it is log(1 + exp(R_j − R_i)).
+  trajectories (`cdpc.returns.decoded_source_return`) keep the order of the target
+  preferences. Bradley–Terry cross-entropy on the return difference; for a strict label
+  τ_i ≻ τ_j it is log(1 + exp(R_j − R_i)).
 * L_dcc (Eq. 3): dynamics cycle consistency, ‖T_src(φ⁻¹(s), a) − φ⁻¹(s′)‖² with
   a ∼ π_src(φ⁻¹(s)). Two forms: the true simulator (its next state a constant: no gradient
   flows through MuJoCo) and a learned, differentiable source dynamics model.
@@ -24,27 +25,6 @@ import torch
 import torch.nn.functional as F
 
 Tensor = torch.Tensor
-
-
-def discounted_return(rewards: Tensor, gamma: float) -> Tensor:
-    """Σ_t γ^t r_t over the last dimension: rewards [..., T] → [...]."""
-    if not 0.0 <= gamma <= 1.0:
-        raise ValueError(f"gamma must be in [0, 1], got {gamma}")
-    discounts = gamma ** torch.arange(rewards.shape[-1], dtype=rewards.dtype, device=rewards.device)
-    return (rewards * discounts).sum(-1)
-
-
-def source_return(states: Tensor, actions: Tensor, source_reward: Callable, gamma: float) -> Tensor:
-    """The source return of decoded trajectories: states [..., T+1, d], actions [..., T, a] → [...].
-
-    source_reward(states, actions, next_states) is the batched torch reward of the source
-    env (cdpc.envs: DomainPair.source_reward), so gradients reach the decoded states.
-    """
-    if states.shape[-2] != actions.shape[-2] + 1:
-        raise ValueError(f"states must have one step more than actions, got {tuple(states.shape)} "
-                         f"and {tuple(actions.shape)}")
-    rewards = source_reward(states[..., :-1, :], actions, states[..., 1:, :])
-    return discounted_return(rewards, gamma)
 
 
 def preference_loss(returns_first: Tensor, returns_second: Tensor, labels: Tensor) -> Tensor:
@@ -102,13 +82,11 @@ def reconstruction_loss(reconstructed: Tensor, target_states: Tensor, scale: Ten
     return (error ** 2).sum(-1).mean()
 
 
-def total_loss(pref: Tensor, dcc: Tensor, rec: Tensor, *, beta_dcc: float = 0.1, beta_rec: float = 0.3,
-               use_preferences: bool = True) -> Tensor:
-    """Eq. 5: L_pref + β1·L_dcc + β2·L_rec (defaults: the authors' 0.1 and 0.3).
+def total_loss(pref: Tensor, dcc: Tensor, rec: Tensor, *, beta_dcc: float, beta_rec: float,
+               use_preferences: bool) -> Tensor:
+    """Eq. 5: L_pref + β1·L_dcc + β2·L_rec (params decoder.beta_dcc, beta_rec: the authors' 0.1, 0.3).
 
     use_preferences=False is the ablation of Fig. 7 (no L_pref): the same code, one switch.
     """
-    if beta_dcc < 0 or beta_rec < 0:
-        raise ValueError(f"beta_dcc and beta_rec must be >= 0, got {beta_dcc} and {beta_rec}")
     loss = beta_dcc * dcc + beta_rec * rec
     return loss + pref if use_preferences else loss

@@ -1,4 +1,4 @@
-"""Cross-domain MPC: planners over action sequences, and the cross-domain score they maximise.
+"""Cross-domain MPC: planners over action sequences, and the agent that plans with them.
 
 Why this module looks the way it does (DESIGN.md §1 "Inference", §2 "MPC"):
 the paper plans in the *target* domain but scores plans with the *source* reward. At each
@@ -10,22 +10,19 @@ The optimisers here never see dynamics, decoders or rewards: they see one functi
 
     ScoreFn: actions [N, h, a] -> scores [N]   (higher is better)
 
-which scores a whole batch of action sequences in one call (mbrl-lib style). This keeps the
-planners small, testable on toy scores, and lets the same score drive three optimisers:
+which scores a whole batch of action sequences in one call (mbrl-lib style), and the nominal
+sequence to search around. The score has one home, `cdpc.imagination.Imagination`.
 
-- `RandomShooting`: the paper's planner. Candidates are either the nominal sequence plus
-  Gaussian noise (on the first action only, as the authors did, or on all of them), or sequences
-  the caller samples itself (`sample_sequences`, e.g. `closed_loop_proposal`: noisy first BC
-  action, then the BC policy through the learned dynamics, as in the authors' code).
+- `RandomShooting`: the paper's planner. Its candidates are either the nominal sequence plus
+  Gaussian noise, or, given `propose`, the caller's candidates built from the planner's noise
+  (the paper's: noisy BC actions through the learned dynamics, closed loop). Noise on the
+  first action only, as the authors did, or on all of them.
 - `CEM` and `MPPI`: refinements the paper names but never measured, warm-started from a nominal
   sequence (the BC policy's) and from the previous step's plan shifted by one step.
 
-`CrossDomainMPC` is the agent that puts it together (BC proposal, learned dynamics, decoder,
-planner), on the fast path of `cdpc.imagination`; `make_planner` builds a planner by name.
-
-Everything is batched in torch: the only Python loops are over optimiser iterations (and, in
-`closed_loop_proposal`, over the h time steps). Tensors live on the nominal's device; every
-planner owns a seeded torch.Generator so a seed fixes its plans.
+Every planner owns its seeded torch.Generator (a seed fixes its plans) and is built from the
+params `mpc` section whole (`make_planner`); `CrossDomainMPC` is the agent that puts BC
+proposal, learned dynamics, decoder and planner together.
 """
 
 from __future__ import annotations
@@ -35,10 +32,17 @@ from typing import Callable, Sequence
 import numpy as np
 import torch
 
+from cdpc.config import NOISE_ON, PLANNERS, MPCParams
 from cdpc.imagination import Imagination
 
 ScoreFn = Callable[[torch.Tensor], torch.Tensor]
 """Scores a batch of action sequences: [N, h, a] -> [N], higher is better."""
+
+Nominal = torch.Tensor | Callable[[], torch.Tensor]
+"""The sequence [h, a] a planner searches around, or a function that computes it."""
+
+Propose = Callable[[torch.Tensor], torch.Tensor]
+"""Candidates built around the planner's noise: noise [m, h, a] -> action sequences [m, h, a]."""
 
 Bound = float | Sequence[float] | torch.Tensor
 
@@ -83,9 +87,13 @@ class Planner:
             self.seed = int(seed)
             self._generators.clear()
 
-    def plan(self, nominal: torch.Tensor, score_fn: ScoreFn) -> torch.Tensor:
-        """The first action [a] of the best sequence found around `nominal` [h, a]."""
-        nominal = self._check_nominal(nominal)
+    def plan(self, nominal: Nominal, score_fn: ScoreFn, propose: Propose | None = None) -> torch.Tensor:
+        """The first action [a] of the best sequence found around `nominal` [h, a].
+
+        nominal may be a function that computes it: a planner that doesn't search around it
+        never pays for it. propose: see `RandomShooting`; the open-loop optimisers ignore it.
+        """
+        nominal = self._check_nominal(nominal() if callable(nominal) else nominal)
         best = self._optimise(self._warm_start(nominal), nominal, score_fn)
         self.last_plan = best.detach()
         return best[0].clone()
@@ -159,107 +167,63 @@ def _check_positive(**values: float) -> None:
 class RandomShooting(Planner):
     """Score `samples` candidate sequences once; execute the first action of the best.
 
-    Candidates are `init` plus Gaussian noise of std `noise_std`, either on the first action
-    only (`noise_on="first"`, the authors' choice with std 0.01: it barely searches) or on every
-    action (`noise_on="all"`). A caller that samples its own candidates (closed-loop BC through
-    the dynamics) passes `sample_sequences` to `plan` instead. The candidates and their scores
-    of the last call are kept in `last_candidates` and `last_scores` for inspection.
+    Candidates come from Gaussian noise of std `noise_std`, on the first action only
+    (`noise_on="first"`, the authors' choice) or on every action (`noise_on="all"`): added to
+    the nominal sequence (open loop), or, given `propose`, turned into candidates by the caller
+    (the paper's closed loop: action_t = BC(s_t) + noise_t through the learned dynamics, so
+    later actions react to the perturbed states). The closed-loop noise is drawn on the CPU,
+    so a seed gives the same candidates on any device. The candidates and their scores of the
+    last call are kept in `last_candidates` and `last_scores` for inspection.
     No warm start: as in the paper, every step searches around the fresh nominal (BC) sequence.
     """
 
     warm_starts = False
 
-    def __init__(self, horizon: int = 20, samples: int = 50, action_low: Bound = -1.0,
-                 action_high: Bound = 1.0, noise_std: float = 0.01, noise_on: str = "first",
-                 seed: int = 0):
+    def __init__(self, horizon: int, samples: int, action_low: Bound, action_high: Bound, *, noise_std: float,
+                 noise_on: str, seed: int):
         super().__init__(horizon, action_low, action_high, seed)
         _check_positive(samples=samples)
         if noise_std < 0:
             raise ValueError(f"noise_std must be >= 0, got {noise_std}")
-        if noise_on not in ("first", "all"):
-            raise ValueError(f"noise_on must be 'first' or 'all', got {noise_on!r}")
+        if noise_on not in NOISE_ON:
+            raise ValueError(f"noise_on must be one of {', '.join(NOISE_ON)}, got {noise_on!r}")
         self.samples, self.noise_std, self.noise_on = int(samples), float(noise_std), noise_on
         self.last_candidates: torch.Tensor | None = None
         self.last_scores: torch.Tensor | None = None
 
-    def plan(self, nominal: torch.Tensor | None, score_fn: ScoreFn,
-             sample_sequences: Callable[[int], torch.Tensor] | None = None) -> torch.Tensor:
-        """First action of the best candidate: noise around `nominal`, or `sample_sequences(samples)`."""
-        if sample_sequences is None:
+    def plan(self, nominal: Nominal | None, score_fn: ScoreFn, propose: Propose | None = None) -> torch.Tensor:
+        """First action of the best candidate: noise around `nominal`, or `propose(noise)`."""
+        if propose is None:
             if nominal is None:
-                raise ValueError("give a nominal sequence or sample_sequences")
+                raise ValueError("give a nominal sequence or propose")
             return super().plan(nominal, score_fn)
-        candidates = sample_sequences(self.samples)
-        if not isinstance(candidates, torch.Tensor) or candidates.shape[:2] != (self.samples, self.horizon) \
-                or candidates.ndim != 3:
+        if self.action_low.ndim != 1:
+            raise ValueError("closed-loop candidates need per-dimension action bounds (they give the action size)")
+        candidates = propose(self._sequence_noise((self.samples, self.horizon, self.action_low.shape[0]),
+                                                  self.action_low))
+        if not isinstance(candidates, torch.Tensor) or candidates.ndim != 3 \
+                or candidates.shape[:2] != (self.samples, self.horizon):
             shape = tuple(candidates.shape) if isinstance(candidates, torch.Tensor) else type(candidates).__name__
-            raise ValueError(f"sample_sequences must return [{self.samples}, {self.horizon}, action_dim], got {shape}")
+            raise ValueError(f"propose must return [{self.samples}, {self.horizon}, action_dim], got {shape}")
         best = self._select(self._clamp(candidates.detach()), score_fn)
         self.last_plan = best
         return best[0].clone()
 
     def _optimise(self, init, nominal, score_fn):
-        noise = self._noise((self.samples, *init.shape), init) * self.noise_std
+        return self._select(self._clamp(init.unsqueeze(0) + self._sequence_noise((self.samples, *init.shape), init)),
+                            score_fn)
+
+    def _sequence_noise(self, shape: Sequence[int], like: torch.Tensor) -> torch.Tensor:
+        """Gaussian noise [m, h, a] of std noise_std, zero after the first step if noise_on is 'first'."""
+        noise = self._noise(shape, like) * self.noise_std
         if self.noise_on == "first":
             noise[:, 1:] = 0.0
-        return self._select(self._clamp(init.unsqueeze(0) + noise), score_fn)
+        return noise
 
     def _select(self, candidates: torch.Tensor, score_fn: ScoreFn) -> torch.Tensor:
         scores = self._score(score_fn, candidates)
         self.last_candidates, self.last_scores = candidates, scores
         return candidates[scores.argmax()]
-
-
-def closed_loop_proposal(
-    state: torch.Tensor, policy: Callable[[torch.Tensor], torch.Tensor],
-    step: Callable[[torch.Tensor, torch.Tensor], torch.Tensor], horizon: int,
-    noise_std: float = 0.01, noise_on: str = "first", generator: torch.Generator | None = None,
-) -> Callable[[int], torch.Tensor]:
-    """`sample_sequences(n)` for `RandomShooting.plan`: the paper's candidates.
-
-    Each of the n candidates starts at `state` [d]; at every step the action is
-    policy(current states [n, d]) -> [n, a] plus Gaussian noise (first step only, or all
-    steps), and `step(states [n, d], actions [n, a]) -> next states [n, d]` (the learned
-    dynamics) advances it. Unlike open-loop noise, later actions react to the perturbed states.
-    The loop runs over the h time steps, never over the n candidates.
-
-    Sampling already rolls the candidates through the dynamics, so the returned function also
-    has `.rollout(state, actions)`: a drop-in for the dynamics rollout of `cross_domain_score`
-    that hands back the target states [n, h+1, d] of the last sample when asked for exactly
-    those actions from exactly this state, and calls `.fallback` (set it; default: roll with
-    `step`) otherwise, e.g. when the planner clamped some actions. It saves one model rollout.
-    """
-    if noise_on not in ("first", "all"):
-        raise ValueError(f"noise_on must be 'first' or 'all', got {noise_on!r}")
-    if state.ndim != 1:
-        raise ValueError(f"state must have shape [state_dim], got {tuple(state.shape)}")
-    state = state.detach()
-    def sample_sequences(n: int) -> torch.Tensor:
-        states = [state.expand(n, -1)]
-        actions = []
-        with torch.no_grad():
-            for t in range(horizon):
-                action = policy(states[-1])
-                if noise_std > 0 and (t == 0 or noise_on == "all"):
-                    action = action + noise_std * torch.randn(
-                        action.shape, generator=generator, device=action.device, dtype=action.dtype)
-                actions.append(action)
-                states.append(step(states[-1], action))
-        sample_sequences.last = (torch.stack(actions, dim=1), torch.stack(states, dim=1))
-        return sample_sequences.last[0]
-
-    def rollout(start: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        if sample_sequences.last is not None:
-            cached_actions, cached_states = sample_sequences.last
-            if start is state or torch.equal(start, state):
-                if cached_actions.shape == actions.shape and torch.equal(cached_actions, actions):
-                    return cached_states
-        return sample_sequences.fallback(start, actions)
-
-    sample_sequences.last = None
-    sample_sequences.fallback = rollout_with(step)
-    sample_sequences.rollout = rollout
-    return sample_sequences
 
 
 # ------------------------------------------------------------------ CEM and MPPI (the refinements)
@@ -275,9 +239,8 @@ class CEM(Planner):
     Returns the first action of the best sequence scored in any iteration.
     """
 
-    def __init__(self, horizon: int = 20, samples: int = 50, elites: int = 5, iterations: int = 5,
-                 alpha: float = 0.1, init_std: float = 0.5, action_low: Bound = -1.0,
-                 action_high: Bound = 1.0, seed: int = 0):
+    def __init__(self, horizon: int, samples: int, action_low: Bound, action_high: Bound, *, elites: int,
+                 iterations: int, init_std: float, seed: int, alpha: float = 0.1):
         super().__init__(horizon, action_low, action_high, seed)
         _check_positive(samples=samples, elites=elites, iterations=iterations, init_std=init_std)
         if elites > samples:
@@ -314,9 +277,8 @@ class MPPI(Planner):
     (an average, not a scored sample: the paper's "reward-weighted refinement").
     """
 
-    def __init__(self, horizon: int = 20, samples: int = 50, temperature: float = 1.0,
-                 noise_std: float = 0.5, iterations: int = 5, action_low: Bound = -1.0,
-                 action_high: Bound = 1.0, seed: int = 0):
+    def __init__(self, horizon: int, samples: int, action_low: Bound, action_high: Bound, *, temperature: float,
+                 noise_std: float, iterations: int, seed: int):
         super().__init__(horizon, action_low, action_high, seed)
         _check_positive(samples=samples, temperature=temperature, noise_std=noise_std, iterations=iterations)
         self.samples, self.iterations = int(samples), int(iterations)
@@ -336,70 +298,7 @@ class MPPI(Planner):
         return mean
 
 
-# ------------------------------------------------------------------ the cross-domain score
-
-
-def cross_domain_score(
-    state: torch.Tensor,
-    rollout: Callable[[torch.Tensor, torch.Tensor], torch.Tensor],
-    decode: Callable[[torch.Tensor], torch.Tensor],
-    source_reward: Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor],
-    source_action_dim: int,
-    gamma: float = 1.0,
-) -> ScoreFn:
-    """The ScoreFn of the paper at target state `state`: source return of decoded imagined rollouts.
-
-    - rollout(state [d_tar], actions [N, h, a]) -> target states [N, h+1, d_tar] (learned
-      dynamics, state first);
-    - decode(target_traj [N, h+1, d_tar]) -> source states [N, h+1, d_src] (φ⁻¹);
-    - source_reward(states, actions, next_states) -> [N, h], e.g. cdpc.envs.source_rewards.
-
-    Score = Σ_t γ^t r_src(x_t, 0, x_{t+1}); γ = 1 is the authors' undiscounted return.
-    Source actions do not exist in the cross-domain setting (no action correspondence), so the
-    reward gets zero actions of `source_action_dim`: its control-cost term (−|a|² on Reacher,
-    −0.1|a|² on HalfCheetah) is dropped and only the state terms rank the plans. That is a
-    choice of this project, documented here; a decoded-action variant would need φ for actions.
-    Runs under torch.no_grad(): planning needs no gradients.
-    """
-    if source_action_dim < 1:
-        raise ValueError(f"source_action_dim must be >= 1, got {source_action_dim}")
-    if not 0 < gamma <= 1:
-        raise ValueError(f"gamma must be in (0, 1], got {gamma}")
-
-    def score(actions: torch.Tensor) -> torch.Tensor:
-        if actions.ndim != 3:
-            raise ValueError(f"actions must have shape [N, h, action_dim], got {tuple(actions.shape)}")
-        n, h = actions.shape[:2]
-        with torch.no_grad():
-            target = rollout(state, actions)
-            if target.ndim != 3 or target.shape[:2] != (n, h + 1):
-                raise ValueError(f"rollout must return [{n}, {h + 1}, d_tar], got {tuple(target.shape)}")
-            source = decode(target)
-            if source.ndim != 3 or source.shape[:2] != (n, h + 1):
-                raise ValueError(f"decode must return [{n}, {h + 1}, d_src], got {tuple(source.shape)}")
-            zero_actions = source.new_zeros(n, h, source_action_dim)
-            rewards = source_reward(source[:, :-1], zero_actions, source[:, 1:])
-            if rewards.shape != (n, h):
-                raise ValueError(f"source_reward must return [{n}, {h}], got {tuple(rewards.shape)}")
-            discounts = gamma ** torch.arange(h, device=rewards.device, dtype=rewards.dtype)
-            return (rewards * discounts).sum(-1)
-
-    return score
-
-
 # ------------------------------------------------------------------ the agent
-
-
-def rollout_with(step: Callable[[torch.Tensor, torch.Tensor], torch.Tensor]):
-    """rollout(state [d], actions [N, h, a]) -> states [N, h+1, d] by repeated `step` (open loop)."""
-
-    def rollout(state: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        states = [state.expand(actions.shape[0], -1)]
-        for t in range(actions.shape[1]):
-            states.append(step(states[-1], actions[:, t]))
-        return torch.stack(states, dim=1)
-
-    return rollout
 
 
 class CrossDomainMPC:
@@ -407,30 +306,21 @@ class CrossDomainMPC:
 
     At each observation s_t: the BC policy proposes, the learned target dynamics imagine
     (candidate i through member i mod M), the decoder maps the imagined target trajectories
-    to source states, and `planner` keeps the first action of the best-scored sequence
-    (source return of the decoded trajectory, as `cross_domain_score` defines it).
+    to source states, and `planner` keeps the first action of the best-scored sequence: the
+    decoded source return, undiscounted as in the authors' code (`cdpc.imagination`).
 
     With `RandomShooting`, the candidates are the paper's closed-loop ones: BC through the
-    dynamics with Gaussian noise (`noise_std`, on the first or on all actions). CEM and MPPI
-    search open-loop action sequences around the noise-free BC sequence instead.
-    The imagination runs on `cdpc.imagination.Imagination`'s fast path (the same numbers as
-    `closed_loop_proposal` + `cross_domain_score`, a test checks it); it copies the models'
-    weights, so build a new agent after changing them.
+    dynamics with the planner's Gaussian noise. CEM and MPPI search open-loop action sequences
+    around the noise-free BC sequence instead. The imagination copies the models' weights,
+    so build a new agent after changing them.
     Call as agent(obs) -> action (numpy); `reset(seed)` before each episode.
     """
 
-    def __init__(self, planner: Planner, bc, dynamics, decoder, source_reward: Callable, source_action_dim: int,
-                 *, noise_std: float = 0.01, noise_on: str = "first", gamma: float = 1.0):
-        if noise_on not in ("first", "all"):
-            raise ValueError(f"noise_on must be 'first' or 'all', got {noise_on!r}")
-        if noise_std < 0:
-            raise ValueError(f"noise_std must be >= 0, got {noise_std}")
+    def __init__(self, planner: Planner, bc, dynamics, decoder, source_reward: Callable, source_action_dim: int):
         self.planner = planner
-        self.noise_std, self.noise_on = float(noise_std), noise_on
         self.device = dynamics.device
-        self.action_dim = bc.action_dim
         self.imagination = Imagination(bc.eval(), dynamics.eval(), decoder.eval(), source_reward, source_action_dim,
-                                       planner.horizon, gamma, planner.action_low, planner.action_high)
+                                       planner.horizon, 1.0, planner.action_low, planner.action_high)
 
     def reset(self, seed: int | None = None) -> None:
         self.planner.reset(seed)
@@ -438,61 +328,47 @@ class CrossDomainMPC:
     @torch.no_grad()
     def plan(self, state: torch.Tensor) -> torch.Tensor:
         """The action [a] to take at target state [d] (a torch tensor on the models' device)."""
-        imagination, horizon = self.imagination, self.planner.horizon
-        if not isinstance(self.planner, RandomShooting):
-            return self.planner.plan(imagination.nominal(state), lambda actions: imagination.score(state, actions))
+        imagination = self.imagination
+        imagined: dict[str, torch.Tensor] = {}
 
-        generator = self.planner._generator(state.device)
-        sampled: dict[str, torch.Tensor] = {}
-
-        def sample_sequences(n: int) -> torch.Tensor:
-            noise = self.noise_std * torch.randn((n, horizon, self.action_dim), generator=generator,
-                                                 device=state.device)
-            if self.noise_on == "first":
-                noise[:, 1:] = 0.0
-            sampled["actions"], _, sampled["scores"] = imagination.closed_loop(state, noise)
-            return sampled["actions"]
+        def propose(noise: torch.Tensor) -> torch.Tensor:
+            imagined["actions"], _, imagined["scores"] = imagination.closed_loop(state, noise)
+            return imagined["actions"]
 
         def score(actions: torch.Tensor) -> torch.Tensor:
-            # sampling already scored exactly these (clamped) candidates: reuse, don't re-imagine
-            if torch.equal(actions, sampled["actions"]):
-                return sampled["scores"]
+            # the proposal already scored exactly these (clamped) candidates: reuse, don't re-imagine
+            if "actions" in imagined and torch.equal(actions, imagined["actions"]):
+                return imagined["scores"]
             return imagination.score(state, actions)
 
-        return self.planner.plan(None, score, sample_sequences=sample_sequences)
+        return self.planner.plan(lambda: imagination.nominal(state), score, propose)
 
     def __call__(self, observation) -> np.ndarray:
         state = torch.as_tensor(np.asarray(observation, dtype=np.float32), device=self.device)
         return self.plan(state).cpu().numpy()
 
 
-PLANNERS = ("random_shooting", "cem", "mppi")
-
-
-def make_planner(name: str, *, horizon: int, samples: int, action_low: Bound, action_high: Bound, seed: int,
-                 iterations: int = 3, elites: int = 5, init_std: float = 0.3, temperature: float = 1.0) -> Planner:
-    """A planner by name (params `mpc`): random_shooting (the paper's), cem or mppi."""
+def make_planner(name: str, settings: MPCParams, *, action_low: Bound, action_high: Bound, seed: int) -> Planner:
+    """The planner `name` (random_shooting, the paper's; cem; mppi) with the params `mpc` section
+    `settings` (config.MPCParams): the keys each reads are config.PLANNER_KEYS[name]."""
+    p, bounds = settings, (action_low, action_high)
     if name == "random_shooting":
-        return RandomShooting(horizon, samples, action_low, action_high, seed=seed)
+        return RandomShooting(p.horizon, p.samples, *bounds, noise_std=p.noise_std, noise_on=p.noise_on, seed=seed)
     if name == "cem":
-        return CEM(horizon, samples, elites=elites, iterations=iterations, init_std=init_std,
-                   action_low=action_low, action_high=action_high, seed=seed)
+        return CEM(p.horizon, p.samples, *bounds, elites=p.elites, iterations=p.iterations, init_std=p.init_std,
+                   seed=seed)
     if name == "mppi":
-        return MPPI(horizon, samples, temperature=temperature, noise_std=init_std, iterations=iterations,
-                    action_low=action_low, action_high=action_high, seed=seed)
+        return MPPI(p.horizon, p.samples, *bounds, temperature=p.temperature, noise_std=p.init_std,
+                    iterations=p.iterations, seed=seed)
     raise ValueError(f"planner must be one of {', '.join(PLANNERS)}, got {name!r}")
 
 
-def cross_domain_agent(decoder, *, bc, dynamics, domains, settings, action_low: Bound, action_high: Bound, seed: int,
+def cross_domain_agent(decoder, *, bc, dynamics, domains, settings: MPCParams, action_low: Bound, action_high: Bound, seed: int,
                        planner: str = "random_shooting") -> CrossDomainMPC:
-    """The agent with `decoder` and a planner configured by `settings` (params `mpc`).
+    """The agent with `decoder` and the planner `planner` built from `settings` (params `mpc`).
 
-    decoder: CDPC's `StateDecoder` or any target→source state map (a baseline's); domains: the
+    decoder: CDPC's `StateDecoder` or a baseline's target→source state map; domains: the
     `cdpc.envs.DomainPair` (its source reward and source action size score the plans).
     """
-    p = settings
-    return CrossDomainMPC(
-        make_planner(planner, horizon=p.horizon, samples=p.samples, action_low=action_low, action_high=action_high,
-                     seed=seed, iterations=p.iterations, elites=p.elites, init_std=p.init_std,
-                     temperature=p.temperature),
-        bc, dynamics, decoder, domains.source_reward, domains.source_act_dim, noise_std=p.noise_std, noise_on=p.noise_on)
+    return CrossDomainMPC(make_planner(planner, settings, action_low=action_low, action_high=action_high, seed=seed),
+                          bc, dynamics, decoder, domains.source_reward, domains.source_act_dim)

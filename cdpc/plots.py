@@ -20,18 +20,8 @@ import pandas as pd
 from matplotlib.patches import FancyArrowPatch, Rectangle
 
 from cdpc.io import atomic_path
+from cdpc.methods import PALETTE, method_color, method_label, planner_method
 
-# Okabe–Ito: readable by colour-blind readers, distinct in greyscale print.
-PALETTE = {
-    "CDPC": "#0072B2",
-    "DCC": "#D55E00",
-    "CMD": "#009E73",
-    "CAT-TR": "#CC79A7",
-    "SAC-Off-TR": "#E69F00",
-    "SAC-Off-RM": "#56B4E9",
-    "BC": "#999999",
-    "expert": "#000000",
-}
 OUTCOME_COLORS = {
     "true correspondence": "#009E73",
     "CII twin (transpose)": "#D55E00",
@@ -239,32 +229,6 @@ def plot_decoder_training(log: pd.DataFrame, accuracy: pd.DataFrame, title: str)
     return fig
 
 
-METHOD_LABELS = {
-    "cdpc": "CDPC (random shooting)", "cdpc_no_pref": "CDPC w/o L_pref", "untrained_decoder": "untrained decoder",
-    "cdpc_cem": "CDPC + CEM", "cdpc_mppi": "CDPC + MPPI", "bc": "BC", "expert": "target expert",
-    "random": "uniform random", "zero_action": "zero action", "bc_top_10": "BC-top-10%", "bc_top_20": "BC-top-20%",
-    "bc_top_50": "BC-top-50%", "sac_off_tr": "SAC-Off-TR (true reward)", "sac_off_rm": "SAC-Off-RM",
-    "dcc": "DCC (π_src through its maps)", "cmd": "CMD (π_src through its maps)",
-    "cat_tr": "CAT-TR (PPO, true reward)", "naive_cdpc": "naive CDPC (action encoder)",
-    "mpc_dcc": "planner + DCC decoder", "mpc_cmd": "planner + CMD decoder", "mpc_cat_tr": "planner + CAT-TR decoder",
-}
-# A decoder's own name, where the quantity is the decoder's (preference accuracy), not a policy's.
-DECODER_LABELS = {
-    "cdpc": "CDPC", "cdpc_no_pref": "CDPC w/o L_pref", "untrained_decoder": "untrained decoder", "dcc": "DCC",
-    "cmd": "CMD", "cat_tr": "CAT-TR (true reward)",
-}
-METHOD_COLORS = {
-    # CDPC's planners in CDPC's blue family: navy for CEM, pale for MPPI
-    "cdpc": PALETTE["CDPC"], "cdpc_no_pref": "#D55E00", "untrained_decoder": "#BBBBBB", "cdpc_cem": "#08306B",
-    "cdpc_mppi": "#9ECAE1", "bc": PALETTE["BC"], "expert": PALETTE["expert"], "random": "#E69F00",
-    "zero_action": "#444444", "bc_top_10": "#AAAAAA", "bc_top_20": "#888888", "bc_top_50": "#666666",
-    "sac_off_tr": PALETTE["SAC-Off-TR"], "sac_off_rm": PALETTE["SAC-Off-RM"],
-    # DCC's own vermillion is CDPC-without-L_pref's here: a darker shade keeps the two apart
-    "dcc": "#8C3B00", "cmd": PALETTE["CMD"], "cat_tr": PALETTE["CAT-TR"], "naive_cdpc": "#882255",
-    "mpc_dcc": "#8C3B00", "mpc_cmd": PALETTE["CMD"], "mpc_cat_tr": PALETTE["CAT-TR"],
-}
-
-
 REFERENCE_STYLES = {"expert": ("#000000", "--"), "BC": (PALETTE["BC"], ":"), "chance": ("#888888", ":"),
                     "zero action": ("#444444", "-.")}
 # What a curve's shaded band is, said on every figure that draws one.
@@ -317,7 +281,7 @@ def plot_decoder_curve(curve: pd.DataFrame, reference: dict[str, float], title: 
     if per_seed:
         for method in methods:
             for index, (_, group) in enumerate(curve[curve["method"] == method].groupby("seed")):
-                ax.plot(group["iteration"], group[value], color=METHOD_COLORS.get(method), lw=0.8, alpha=0.6,
+                ax.plot(group["iteration"], group[value], color=method_color(method), lw=0.8, alpha=0.6,
                         ls="--", label="each seed" if index == 0 else None)
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
@@ -335,7 +299,7 @@ def plot_curves_by_method(curve: pd.DataFrame, reference: dict[str, float], titl
 
     Methods train for different budgets in different units (decoder steps, DCC steps, PPO
     timesteps), so each gets its x axis; xlabels: method -> that axis's label, in panel order;
-    titles: method -> panel title (default: METHOD_LABELS). Two panels a row.
+    titles: method -> panel title (default: the method labels of cdpc.methods). Two panels a row.
     """
     methods = [m for m in xlabels if m in set(curve["method"])]
     columns = min(2, len(methods))
@@ -345,7 +309,7 @@ def plot_curves_by_method(curve: pd.DataFrame, reference: dict[str, float], titl
     for ax, method in zip(axes.flat, methods):
         _draw_curves(ax, curve, reference, value, [method])
         ax.set_xlabel(xlabels[method])
-        ax.set_title((titles or METHOD_LABELS).get(method, method), fontsize="medium")
+        ax.set_title(titles.get(method, method) if titles else method_label(method), fontsize="medium")
     for ax in axes.flat[len(methods):]:
         ax.set_visible(False)
     for ax in axes[:, 0]:
@@ -372,8 +336,8 @@ def _draw_curves(ax, curve: pd.DataFrame, reference: dict[str, float], value: st
                 low, high = float(g[value].min()), float(g[value].max())
             rows.append((iteration, mean, low, high))
         iterations, mean, low, high = (np.array(x) for x in zip(*rows))
-        color = METHOD_COLORS.get(method)
-        ax.plot(iterations, mean, marker="o", ms=3, color=color, label=METHOD_LABELS.get(method, method))
+        color = method_color(method)
+        ax.plot(iterations, mean, marker="o", ms=3, color=color, label=method_label(method))
         ax.fill_between(iterations, low, high, color=color, alpha=0.2, lw=0)
     for name, level in reference.items():
         color, style = REFERENCE_STYLES.get(name, ("#888888", "-."))
@@ -413,12 +377,12 @@ def plot_method_bars(summary: pd.DataFrame, title: str, ylabel: str,
                      points: pd.DataFrame | None = None, note: str | None = None) -> plt.Figure:
     """One bar per method with its 95% interval. summary: method, mean, low, high.
 
-    labels: method -> tick label (default METHOD_LABELS); points: method, value rows drawn as
+    labels: method -> tick label (default: the method labels of cdpc.methods); points: method, value rows drawn as
     dots on the bars (e.g. each seed's); note: what the bars and intervals are, under the title.
     """
     fig, ax = plt.subplots(figsize=(max(4.0, 0.9 * len(summary) + 2.5), 3.4))
     x = np.arange(len(summary))
-    colors = [METHOD_COLORS.get(m, "#777777") for m in summary["method"]]
+    colors = [method_color(m, "#777777") for m in summary["method"]]
     ax.bar(x, summary["mean"], color=colors, alpha=0.85)
     ax.errorbar(x, summary["mean"], yerr=[summary["mean"] - summary["low"], summary["high"] - summary["mean"]],
                 fmt="none", ecolor="#222222", capsize=3, lw=1)
@@ -432,7 +396,8 @@ def plot_method_bars(summary: pd.DataFrame, title: str, ylabel: str,
         ax.axhline(level, color=color, ls=style, lw=1, label=name)
     if reference or points is not None:
         ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0))
-    ax.set_xticks(x, [(labels or METHOD_LABELS).get(m, m) for m in summary["method"]], rotation=30, ha="right")
+    ax.set_xticks(x, [labels.get(m, m) if labels else method_label(m) for m in summary["method"]], rotation=30,
+                  ha="right")
     ax.set_ylabel(ylabel)
     _titled(ax, title, note)
     fig.tight_layout()
@@ -459,14 +424,14 @@ def plot_method_intervals(summary: pd.DataFrame, title: str, xlabel: str,
     for ax in axes[0]:
         for row, (method, mean, low, high) in enumerate(
                 summary[["method", "mean", "low", "high"]].itertuples(index=False)):
-            color = METHOD_COLORS.get(method, "#777777")
+            color = method_color(method, "#777777")
             ax.plot([low, high], [row, row], color=color, lw=2.5, solid_capstyle="butt")
             ax.plot(mean, row, "o", color=color, ms=5)
         for name, level in (reference or {}).items():
             color, style = REFERENCE_STYLES.get(name, ("#444444", "-."))
             ax.axvline(level, color=color, ls=style, lw=1, label=name)
         ax.set_xlabel(xlabel)
-    axes[0, 0].set_yticks(y, [METHOD_LABELS.get(m, m) for m in summary["method"]])
+    axes[0, 0].set_yticks(y, [method_label(m) for m in summary["method"]])
     if zoom:
         axes[0, 1].set_xlim(*zoom)
         axes[0, 1].set_title("zoomed in", fontsize="medium")
@@ -483,7 +448,6 @@ def plot_method_intervals(summary: pd.DataFrame, title: str, xlabel: str,
 # ------------------------------------------------------------------ sweeps
 
 # A sweep's planners are the CDPC decoder in each planner: their rows in the other figures.
-PLANNER_METHODS = {"random_shooting": "cdpc", "cem": "cdpc_cem", "mppi": "cdpc_mppi"}
 
 
 def sweep_note(seeds: int, episodes: int) -> str:
@@ -509,9 +473,9 @@ def plot_sweep(summary: pd.DataFrame, key: str, title: str, note: str, current: 
         for method, group in summary[summary["task"] == task].groupby("method", sort=False):
             group = group.sort_values("value")
             x = group["value"].map(position)
-            name = PLANNER_METHODS.get(method, method)
-            color = METHOD_COLORS.get(name)
-            ax.plot(x, group["mean"], marker="o", ms=4, color=color, label=METHOD_LABELS.get(name, method))
+            name = planner_method(method)
+            color = method_color(name)
+            ax.plot(x, group["mean"], marker="o", ms=4, color=color, label=method_label(name))
             ax.fill_between(x, group["low"], group["high"], color=color, alpha=0.2, lw=0)
         if current in position:
             ax.axvline(position[current], color="#444444", ls=":", lw=1, label=f"params.yaml: {current:g}")

@@ -24,7 +24,6 @@ import numpy as np
 import pandas as pd
 
 from cdpc import data as datasets, evaluate
-from cdpc.decoder_training import PaddedEpisodes
 from cdpc.envs import make_env, pair
 from cdpc.models import BCPolicy, EnsembleDynamics
 from cdpc.mpc import CrossDomainMPC, cross_domain_agent
@@ -49,7 +48,7 @@ class Protocol:
         self.bc = BCPolicy.load(files.models(seed) / "bc.pt")
         self.dynamics = EnsembleDynamics.load(files.models(seed) / "dynamics.pt")
         # the learner's view of D_tar (no rewards) and the held-out labels, for the accuracy
-        self.episodes = PaddedEpisodes(datasets.load_learner_dataset(files.target_dataset))
+        self.episodes = datasets.PaddedEpisodes(datasets.load_learner_dataset(files.target_dataset))
         self.heldout = datasets.PreferenceLabels.load(files.preferences).heldout_pairs()
 
     def agent(self, decoder, planner: str = "random_shooting") -> CrossDomainMPC:

@@ -145,11 +145,11 @@ def _correspondence_parameters(method: str) -> Callable[[config.Params, str | No
 
 
 def _cat_parameters(params: config.Params, item: str | None) -> dict:
-    return {**_evaluate_parameters(params, item), "cat": config.section_dict(params, "cat")}
+    return {**_evaluate_parameters(params, item), "cat_tr": config.section_dict(params, "cat_tr")}
 
 
 def _naive_parameters(params: config.Params, item: str | None) -> dict:
-    return {**_split_run(item), "naive": config.section_dict(params, "naive"),
+    return {**_split_run(item), "naive_cdpc": config.section_dict(params, "naive_cdpc"),
             "evaluation": config.section_dict(params, "evaluation"), "max_episode_steps": params.data.max_episode_steps}
 
 
@@ -197,7 +197,7 @@ STAGES: dict[str, Stage] = {
     "dcc": Stage("notebooks/correspondence.py", _correspondence_parameters("dcc"), items=_runs, resumable=True),
     "cmd": Stage("notebooks/correspondence.py", _correspondence_parameters("cmd"), items=_runs, resumable=True),
     "cat_tr": Stage("notebooks/cat_tr.py", _cat_parameters, items=_runs, resumable=True),
-    "naive": Stage("notebooks/naive_cdpc.py", _naive_parameters, items=_runs, resumable=True),
+    "naive_cdpc": Stage("notebooks/naive_cdpc.py", _naive_parameters, items=_runs, resumable=True),
     "dcc_check": Stage("notebooks/dcc_check.py",
                        lambda params, _: {name: config.section_dict(params, name) for name in ("dcc_check", "dcc", "cmd")},
                        resumable=True),
@@ -212,6 +212,52 @@ STAGES: dict[str, Stage] = {
 
 class StageError(RuntimeError):
     pass
+
+
+def _declared_value(params: config.Params, key: str):
+    """A params key as a notebook receives it: a section or a subsection as a mapping."""
+    value = params
+    for part in key.split("."):
+        value = getattr(value, part)
+    return dataclasses.asdict(value) if dataclasses.is_dataclass(value) else value
+
+
+def pipeline_stage(root: Path, name: str) -> Stage | None:
+    """A stage that dvc.yaml declares and STAGES does not (docs/extending.md): None if there is none.
+
+    Its notebook is notebooks/<name>.py; its items come from its `matrix` over study.tasks and
+    study.seeds ("task/seed"), its `foreach` over study.tasks (a task), or neither (it runs
+    once); its notebook receives the item's task (and seed) and every params key its dvc.yaml
+    entry lists, a section under its own name, `section.key` under `key`. So a new stage's
+    deps and parameters are written once, in dvc.yaml.
+    """
+    path = root / "dvc.yaml"
+    entry = (yaml.safe_load(path.read_text()) or {}).get("stages", {}).get(name) if path.is_file() else None
+    body = entry.get("do", entry) if isinstance(entry, dict) else None  # a foreach stage's body is under `do`
+    if not isinstance(body, dict) or not str(body.get("cmd", "")).startswith(f"python -m cdpc.stage {name}"):
+        return None
+    notebook = f"notebooks/{name}.py"
+    keys = [key for key in body.get("params", []) if isinstance(key, str)]
+    matrix, foreach = entry.get("matrix"), entry.get("foreach")
+    if matrix is not None and set(matrix) != {"task", "seed"} or foreach not in (None, "${study.tasks}"):
+        raise StageError(f"stage {name!r} in dvc.yaml: a notebook stage without an entry in cdpc.stage.STAGES "
+                         "runs once, per task (foreach: ${study.tasks}) or per task and seed (matrix: task, seed)")
+
+    def parameters(params: config.Params, item: str | None) -> dict:
+        run_item = _split_run(item) if matrix is not None else ({"task": item} if foreach is not None else {})
+        return {**run_item, **{key.split(".")[-1]: _declared_value(params, key) for key in keys}}
+
+    items = _runs if matrix is not None else (lambda params: list(params.study.tasks)) if foreach is not None else None
+    return Stage(notebook, parameters, items=items)
+
+
+def stage_spec(name: str, root: Path) -> Stage:
+    """The stage `name`: its entry in STAGES, or else the one dvc.yaml declares (`pipeline_stage`)."""
+    stage = STAGES.get(name) or pipeline_stage(root, name)
+    if stage is None:
+        raise StageError(f"unknown stage {name!r}; known stages: {', '.join(STAGES)} (and those dvc.yaml "
+                         "declares with `python -m cdpc.stage NAME`)")
+    return stage
 
 
 def _check_kernel() -> None:
@@ -416,10 +462,8 @@ def run(name: str, item: str | None = None, root: Path | None = None, profile: s
     failed, interrupted or killed run leaves the outputs of the last successful one.
     Returns the executed notebook's path.
     """
-    if name not in STAGES:
-        raise StageError(f"unknown stage {name!r}; known stages: {', '.join(STAGES)}")
-    stage = STAGES[name]
     root = Path(root) if root is not None else project_root()
+    stage = stage_spec(name, root)
     params = config.load(root / "params.yaml", profile=profile)  # raises before any compute
     if stage.items is None and item is not None:
         raise StageError(f"stage {name!r} runs once; it takes no item (got {item!r})")
@@ -438,7 +482,11 @@ def run(name: str, item: str | None = None, root: Path | None = None, profile: s
     start = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix=f"cdpc-{name}-") as tmp:
         source = Path(tmp) / f"{name}.input.ipynb"
-        jupytext.write(jupytext.read(root / stage.notebook), source, fmt="ipynb")
+        notebook = jupytext.read(root / stage.notebook)
+        # a notebook written as a plain percent script (no jupytext header) runs on the project kernel too
+        notebook.metadata.setdefault("kernelspec", {"display_name": "Python (cdpc)", "language": "python",
+                                                    "name": KERNEL})
+        jupytext.write(notebook, source, fmt="ipynb")
         parameters = Path(tmp) / "parameters.yaml"
         parameters.write_text(yaml.safe_dump(stage.parameters(params, item)))
         child = [sys.executable, "-c", "import sys; from cdpc.stage import _execute_notebook; "

@@ -9,7 +9,7 @@
         source/episodes                            source rollouts
     data/cdpc/<task>/seed<k>/models            target dynamics, BC policy, learned source dynamics
     data/cdpc/<task>/seed<k>/decoder_<variant> decoder checkpoints (variant: cdpc, no_pref)
-    data/cdpc/<task>/seed<k>/<baseline>        a baseline's models (baselines, dcc, cmd, cat_tr, naive)
+    data/cdpc/<task>/seed<k>/<baseline>        a baseline's models (baselines, dcc, cmd, cat_tr, naive_cdpc)
     metrics/cdpc/<task>/seed<k>/               per-seed metrics, returns and curves of every method
     metrics/cdpc_summary/<task>.json, .csv     aggregated over seeds (stage cdpc_figures)
     figures/cdpc/<task>/                       Fig. 6, 7, 8, 12 and the planner comparison

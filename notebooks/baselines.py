@@ -48,16 +48,16 @@ from cdpc import config, data as datasets, evaluate, experts, plots
 from cdpc.baselines import predicted_rewards, train_offline_sac, train_reward_model
 from cdpc.baselines.bc_top import clone_top_fraction
 from cdpc.envs import make_env, pair
-from cdpc.io import write_json, write_text
 from cdpc.paths import project_root
+from cdpc.results import StageResults, method_metrics
 from cdpc.study import TaskFiles
 from cdpc.threads import torch_threads
 
 settings = config.validate_section("baselines", baselines)
-config.validate_section("experts", {"sac": sac}, partial=True)
+sac_settings = config.validate_section("experts", {"sac": sac}, partial=True).sac
 config.validate_section("evaluation", {"episodes": episodes}, partial=True)
 config.validate_section("data", {"max_episode_steps": max_episode_steps}, partial=True)
-config.validate_section("study", {"tasks": config.task_envs([task]), "seeds": [seed]})
+config.validate_run(task, seed)
 files = TaskFiles(project_root(), task)
 domains = pair(task)
 out = files.run(seed) / "baselines"
@@ -79,7 +79,7 @@ ranking = datasets.fit_bradley_terry(labels.train(), target.n_episodes)
 with torch_threads(1):
     for fraction in settings.bc_fractions:
         bc, _ = clone_top_fraction(target, ranking, fraction, low=low, high=high, iterations=settings.bc_iterations,
-                                   batch_size=sac["batch_size"], seed=seed * 1000 + 10)
+                                   batch_size=sac_settings.batch_size, seed=seed * 1000 + 10)
         bc.save(out / f"bc_top_{round(100 * fraction)}.pt")
         policies[f"bc_top_{round(100 * fraction)}"] = bc.act
 
@@ -94,7 +94,7 @@ with torch_threads(1):
     learned_rewards = predicted_rewards(reward_model, target.transitions)
     sac_rm = train_offline_sac(domains.target_id, target.transitions, learned_rewards,
                                gradient_steps=settings.sac_gradient_steps,
-                               sac=experts.SACSettings.from_dict(sac), seed=seed)
+                               sac=sac_settings, seed=seed)
 experts.save_expert(sac_rm, out / "sac_off_rm.zip")  # byte-stable, hash beside
 policies["sac_off_rm"] = experts.expert_policy(sac_rm, deterministic=True)
 
@@ -106,14 +106,8 @@ with torch_threads(1):
     returns = {name: evaluate.episode_returns(policy, domains.target_id, episodes,
                                               max_episode_steps=max_episode_steps, label=name)
                for name, policy in policies.items()}
-display(pd.DataFrame(evaluate.method_metrics(returns)).T)
+display(pd.DataFrame(method_metrics(returns)).T)
 
 # %%
-metrics_dir = files.metrics(seed)
-metrics_dir.mkdir(parents=True, exist_ok=True)
-write_text(metrics_dir / "baseline_returns.csv", evaluate.returns_table(returns).to_csv(index=False))
-write_json(metrics_dir / "baselines.json", {
-    "task": task, "seed": seed, "episodes": episodes,
-    "reward_model_final_loss": float(np.mean(reward_losses[-50:])),
-    "methods": evaluate.method_metrics(returns),
-})
+StageResults(files, seed, "baselines").write(returns, episodes=episodes,
+                                             reward_model_final_loss=float(np.mean(reward_losses[-50:])))

@@ -17,7 +17,7 @@
 # CAT (You et al. 2022) learns the state-action correspondence *by acting*: the target policy
 # is a_tar ~ N(H(π_src(G(s_tar))), σ), with G a state encoder (target → source), H an action
 # encoder (source → target) and π_src the frozen source expert; PPO trains G, H, σ and a value
-# network on the **true target reward** from `cat.timesteps` interactions with the target env.
+# network on the **true target reward** from `cat_tr.timesteps` interactions with the target env.
 # It is the privileged baseline of the paper: it uses the reward the other methods never see,
 # and target interaction they never get (its budget is reported beside its return).
 #
@@ -28,8 +28,9 @@
 task = "reacher-3joints"
 seed = 0
 gamma = 0.99
-cat = {"timesteps": 204800, "n_steps": 2048, "n_epochs": 10, "batch_size": 64, "learning_rate": 0.0003,
-       "clip_range": 0.2, "checkpoint_every": 20480}
+cat_tr = {"timesteps": 204800, "n_steps": 2048, "n_epochs": 10, "batch_size": 64, "learning_rate": 0.0003,
+       "clip_range": 0.2, "checkpoint_every": 20480, "gamma": 0.99, "gae_lambda": 0.95, "encoder_hidden": [64, 64],
+       "value_hidden": [64, 64], "normalizer_steps": 1000, "log_std_init": 0.0}
 mpc = {"horizon": 20, "samples": 50, "noise_std": 0.05, "noise_on": "all", "iterations": 3, "elites": 5,
        "init_std": 0.05, "temperature": 1.0}
 evaluation = {"episodes": 20, "validation_episodes": 5, "planners": ["random_shooting", "cem", "mppi"]}
@@ -40,21 +41,20 @@ import pandas as pd
 from IPython.display import display
 
 from cdpc import config, data as datasets, evaluate, plots
-from cdpc.baselines.cat import CATSettings, cat_policy, checkpoint_iterations, checkpoint_path, train_cat
-from cdpc.io import write_json, write_text
+from cdpc.baselines.cat_tr import cat_policy, checkpoint_iterations, checkpoint_path, train_cat
 from cdpc.models import MLPMap
 from cdpc.paths import project_root
+from cdpc.results import StageResults, method_metrics
 from cdpc.protocol import Protocol
 from cdpc.study import TaskFiles
 from cdpc.threads import torch_threads
 
-config.validate_section("cat", cat)
+settings = config.validate_section("cat_tr", cat_tr)
 planner_settings = config.validate_section("mpc", mpc)
 eval_settings = config.validate_section("evaluation", evaluation)
 config.validate_section("decoder", {"gamma": gamma}, partial=True)
 config.validate_section("data", {"max_episode_steps": max_episode_steps}, partial=True)
-config.validate_section("study", {"tasks": config.task_envs([task]), "seeds": [seed]})
-settings = CATSettings.from_dict(cat)
+config.validate_run(task, seed)
 files = TaskFiles(project_root(), task)
 protocol = Protocol(files, seed, planner=planner_settings, evaluation=eval_settings, gamma=gamma,
                     max_episode_steps=max_episode_steps)
@@ -83,15 +83,10 @@ with torch_threads(1):
     accuracy = protocol.accuracy(result.state_encoder)
     curve = protocol.decoder_curve(
         "mpc_cat_tr", ((t, MLPMap.load(checkpoint_path(out, t))) for t in checkpoint_iterations(out)))
-display(pd.DataFrame(evaluate.method_metrics(returns)).T, curve)
+display(pd.DataFrame(method_metrics(returns)).T, curve)
 
 # %%
-metrics_dir = files.metrics(seed)
-metrics_dir.mkdir(parents=True, exist_ok=True)
-write_text(metrics_dir / "cat_tr_returns.csv", evaluate.returns_table(returns).to_csv(index=False))
-write_text(metrics_dir / "cat_tr_curve.csv", curve.to_csv(index=False))
-write_json(metrics_dir / "cat_tr.json", {
-    "task": task, "seed": seed, "episodes": eval_settings.episodes, "target_interactions": int(result.interactions),
-    "methods": evaluate.method_metrics(returns, preference_accuracy={"cat_tr": accuracy, "mpc_cat_tr": accuracy},
-                                       target_interactions={"cat_tr": int(result.interactions)}),
-})
+StageResults(files, seed, "cat_tr").write(
+    returns, episodes=eval_settings.episodes, curve=curve, target_interactions=int(result.interactions),
+    per_method={"preference_accuracy": {"cat_tr": accuracy, "mpc_cat_tr": accuracy},
+                "target_interactions": {"cat_tr": int(result.interactions)}})

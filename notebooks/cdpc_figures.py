@@ -15,7 +15,7 @@
 # # CDPC and its baselines for one task, over seeds: Fig. 6, 7, 8, 12 and the planners compared
 #
 # Everything here is redrawn from the per-seed metrics of the `evaluate` stage and of the
-# baselines' stages (`baselines`, `sac_off_tr`, `dcc`, `cmd`, `cat_tr`, `naive`), in
+# baselines' stages (`baselines`, `sac_off_tr`, `dcc`, `cmd`, `cat_tr`, `naive_cdpc`), in
 # `metrics/cdpc/<task>/seed<k>/`: no model runs in this notebook. A baseline stage that has
 # not run is left out of the figures.
 #
@@ -28,42 +28,28 @@ task = "reacher-3joints"
 seeds = [0, 1, 2]
 
 # %%
-import json
-
 import numpy as np
 import pandas as pd
 from IPython.display import display
 
-from cdpc import config, evaluate, plots
+from cdpc import config, evaluate, methods, plots, results
 from cdpc.io import write_json, write_text
 from cdpc.paths import project_root
+from cdpc.results import StageResults
 from cdpc.study import TaskFiles
 
-config.validate_section("study", {"tasks": config.task_envs([task]), "seeds": seeds})
+config.validate_study([task], seeds)
 files = TaskFiles(project_root(), task)
 plots.apply_style()
 
-# each stage's per-seed files: (metrics JSON, per-episode returns, decoder curve); in this
-# order, which is the order of the summary's rows
-STAGE_FILES = {"evaluate": ("evaluation.json", "returns.csv", "curve.csv"),
-               "baselines": ("baselines.json", "baseline_returns.csv", None),
-               "sac_off_tr": ("sac_off_tr.json", "sac_off_tr_returns.csv", None),
-               **{stage: (f"{stage}.json", f"{stage}_returns.csv", f"{stage}_curve.csv")
-                  for stage in ("dcc", "cmd", "cat_tr", "naive")}}
-stages = [stage for stage, (metrics_file, _, _) in STAGE_FILES.items()
-          if all((files.metrics(s) / metrics_file).exists() for s in seeds)]
-
-
-def read_all(kind: int) -> pd.DataFrame:
-    """The CSVs of one kind (1: returns, 2: curves) of every stage that ran, with their seed."""
-    return pd.concat([pd.read_csv(files.metrics(s) / STAGE_FILES[stage][kind]).assign(seed=s)
-                      for stage in stages if STAGE_FILES[stage][kind] for s in seeds], ignore_index=True)
-
-
-returns, curves = read_all(1), read_all(2)
-per_seed = {s: {stage: json.loads((files.metrics(s) / STAGE_FILES[stage][0]).read_text()) for stage in stages}
-            for s in seeds}
-methods = list(dict.fromkeys(returns["method"]))
+# every method stage that ran for every seed, in the order of the summary's rows
+stages = [stage for stage in results.STAGES if all(StageResults(files, s, stage).exists() for s in seeds)]
+returns = pd.concat([StageResults(files, s, stage).read_returns().assign(seed=s) for stage in stages for s in seeds],
+                    ignore_index=True)
+curves = pd.concat([StageResults(files, s, stage).read_curve().assign(seed=s)
+                    for stage in stages if stage in results.CURVES for s in seeds], ignore_index=True)
+per_seed = {s: {stage: StageResults(files, s, stage).read_metrics() for stage in stages} for s in seeds}
+method_names = list(dict.fromkeys(returns["method"]))
 curve = curves[curves["method"].isin(["cdpc", "cdpc_no_pref"])]
 print("stages found:", ", ".join(stages))
 
@@ -72,7 +58,7 @@ print("stages found:", ", ".join(stages))
 
 # %%
 matrices = {m: returns[returns["method"] == m].pivot(index="seed", columns="episode", values="return").to_numpy()
-            for m in methods}
+            for m in method_names}
 summary = evaluate.interval_estimates(matrices)
 random_return, expert_return = summary.set_index("method").loc[["random", "expert"], "mean"]
 zero_return = summary.set_index("method").loc["zero_action", "mean"]
@@ -81,9 +67,8 @@ for column in ("mean", "low", "high"):
     # the same with the zero action as 0: on Reacher random actions are a flattering floor
     summary[f"zero_normalized_{column}"] = evaluate.normalized_score(summary[column], zero_return, expert_return)
 # one accuracy per decoder: a baseline's planner row ("mpc_dcc") shares its decoder's ("dcc")
-DECODERS = ["cdpc", "cdpc_no_pref", "untrained_decoder", "dcc", "cmd", "cat_tr"]
 accuracy = pd.DataFrame([{"method": m, "seed": s, "preference_accuracy": metrics["methods"][m]["preference_accuracy"]}
-                         for s in seeds for metrics in per_seed[s].values() for m in DECODERS
+                         for s in seeds for metrics in per_seed[s].values() for m in methods.decoders()
                          if "preference_accuracy" in metrics["methods"].get(m, {})])
 accuracy_summary = pd.DataFrame([{"method": m, **dict(zip(("mean", "low", "high"),
                                                           plots.mean_and_interval(g["preference_accuracy"])))}
@@ -134,10 +119,8 @@ plots.save(fig6, files.figures / "fig6_decoder_performance")
 # map (the decoder scored here) is frozen.
 
 # %%
-DECODER_AXES = {"cdpc": "decoder training iterations", "mpc_dcc": "DCC training steps",
-                "mpc_cmd": "CMD training steps", "mpc_cat_tr": "CAT-TR PPO timesteps"}
 fig6_all = plots.plot_curves_by_method(curves, references, f"{task}: decoder performance of every method",
-                                       DECODER_AXES, episodes=validation_episodes)
+                                       methods.decoder_curves(), episodes=validation_episodes)
 plots.save(fig6_all, files.figures / "fig6_decoder_performance_all")
 
 # %% [markdown]
@@ -154,7 +137,7 @@ plots.save(fig7, files.figures / "fig7_without_preferences")
 # %%
 fig8 = plots.plot_method_bars(accuracy_summary, f"{task}: preference accuracy of each decoder",
                               "held-out preference accuracy", reference={"chance": 0.5},
-                              labels=plots.DECODER_LABELS,
+                              labels=methods.decoders(),
                               points=accuracy.rename(columns={"preference_accuracy": "value"}),
                               note=f"mean of {len(seeds)} seeds, 95% t-interval over seeds")
 plots.save(fig8, files.figures / "fig8_preference_accuracy")
@@ -162,11 +145,9 @@ fig8b = plots.plot_decoder_curve(curve, {"chance": 0.5}, value="preference_accur
                                  ylabel="held-out preference accuracy", methods=["cdpc", "cdpc_no_pref"],
                                  title=f"{task}: preference accuracy during training")
 plots.save(fig8b, files.figures / "fig8_preference_accuracy_curve")
-DECODER_PANELS = {"cdpc": "CDPC's decoder", "mpc_dcc": "DCC's state map", "mpc_cmd": "CMD's state map",
-                  "mpc_cat_tr": "CAT-TR's state encoder (true reward)"}
 fig8c = plots.plot_curves_by_method(curves, {"chance": 0.5}, f"{task}: preference accuracy along training",
-                                    DECODER_AXES, value="preference_accuracy", ylabel="held-out preference accuracy",
-                                    titles=DECODER_PANELS)
+                                    methods.decoder_curves(), value="preference_accuracy",
+                                    ylabel="held-out preference accuracy", titles=methods.decoder_panels())
 plots.save(fig8c, files.figures / "fig8_preference_accuracy_all")
 
 # %% [markdown]
@@ -178,10 +159,10 @@ plots.save(fig8c, files.figures / "fig8_preference_accuracy_all")
 # would reach returns above 0, which Reacher cannot give).
 
 # %%
-if "naive" in stages:
+if "naive_cdpc" in stages:
     fig12 = plots.plot_decoder_curve(curves, references, methods=["naive_cdpc"],
                                      title=f"{task}: naive CDPC (App. B)",
-                                     xlabel="action-encoder training iterations", per_seed=True,
+                                     xlabel=methods.METHODS["naive_cdpc"].curve_axis, per_seed=True,
                                      episodes=validation_episodes)
     plots.save(fig12, files.figures / "fig12_naive_cdpc")
 

@@ -36,7 +36,7 @@ seed = 0
 method = "dcc"
 settings = {"source_model_iterations": 5000, "rounds": 3, "steps_per_round": 7000, "batch_size": 32, "lr": 0.0001,
             "adversarial_weight": 10.0, "dynamics_weight": 100.0, "action_cycle_weight": 30.0,
-            "checkpoint_every": 3500}
+            "checkpoint_every": 3500, "hidden": [64, 256], "action_hidden": [64, 256], "discriminator_hidden": [64, 64]}
 gamma = 0.99
 mpc = {"horizon": 20, "samples": 50, "noise_std": 0.05, "noise_on": "all", "iterations": 3, "elites": 5,
        "init_std": 0.05, "temperature": 1.0}
@@ -49,24 +49,23 @@ from IPython.display import display
 
 from cdpc import config, data as datasets, evaluate, experts, plots
 from cdpc.baselines import cmd, correspondence, dcc
-from cdpc.io import write_json, write_text
 from cdpc.models import MLPMap
 from cdpc.paths import project_root
+from cdpc.results import StageResults, method_metrics
 from cdpc.protocol import Protocol
 from cdpc.study import TaskFiles
 from cdpc.threads import torch_threads
 
-TRAINERS = {"dcc": (dcc.DCCSettings, dcc.train_dcc), "cmd": (cmd.CMDSettings, cmd.train_cmd)}
+TRAINERS = {"dcc": dcc.train_dcc, "cmd": cmd.train_cmd}
 if method not in TRAINERS:
     raise config.ParamsError(f"method = {method!r} is not allowed: expected one of {', '.join(TRAINERS)}")
-config.validate_section(method, settings)
+method_settings = config.validate_section(method, settings)
 planner_settings = config.validate_section("mpc", mpc)
 eval_settings = config.validate_section("evaluation", evaluation)
 config.validate_section("decoder", {"gamma": gamma}, partial=True)
 config.validate_section("data", {"max_episode_steps": max_episode_steps}, partial=True)
-config.validate_section("study", {"tasks": config.task_envs([task]), "seeds": [seed]})
-Settings, train = TRAINERS[method]
-method_settings = Settings(**{k: v for k, v in settings.items() if k != "source_model_iterations"})
+config.validate_run(task, seed)
+train = TRAINERS[method]
 files = TaskFiles(project_root(), task)
 protocol = Protocol(files, seed, planner=planner_settings, evaluation=eval_settings, gamma=gamma,
                     max_episode_steps=max_episode_steps)
@@ -83,7 +82,8 @@ source_expert = experts.load_expert(files.source_expert, device="cpu")
 out = files.run(seed) / method
 out.mkdir(parents=True, exist_ok=True)
 with torch_threads(1):
-    source_model = correspondence.fit_source_model(source, iterations=settings["source_model_iterations"], seed=seed)
+    source_model = correspondence.fit_source_model(source, iterations=method_settings.source_model_iterations,
+                                                   seed=seed)
     source_model.save(out / "source_model.pt")
     result = train(target, source, source_model, method_settings, seed=seed, out_dir=out)
 log = result.log
@@ -107,15 +107,9 @@ with torch_threads(1):
     curve = protocol.decoder_curve(
         f"mpc_{method}", ((step, MLPMap.load(correspondence.checkpoint_path(out, step)))
                           for step in correspondence.checkpoint_iterations(out)))
-display(pd.DataFrame(evaluate.method_metrics(returns)).T, curve)
+display(pd.DataFrame(method_metrics(returns)).T, curve)
 
 # %%
-metrics_dir = files.metrics(seed)
-metrics_dir.mkdir(parents=True, exist_ok=True)
-write_text(metrics_dir / f"{method}_returns.csv", evaluate.returns_table(returns).to_csv(index=False))
-write_text(metrics_dir / f"{method}_curve.csv", curve.to_csv(index=False))
-write_json(metrics_dir / f"{method}.json", {
-    "task": task, "seed": seed, "episodes": eval_settings.episodes,
-    "final_dynamics_loss": float(log["dynamics"].dropna().tail(200).mean()),
-    "methods": evaluate.method_metrics(returns, preference_accuracy={method: accuracy}),
-})
+StageResults(files, seed, method).write(returns, episodes=eval_settings.episodes, curve=curve,
+                                        per_method={"preference_accuracy": {method: accuracy}},
+                                        final_dynamics_loss=float(log["dynamics"].dropna().tail(200).mean()))

@@ -33,9 +33,11 @@
 dcc_check = {"seed": 0, "transitions": 20000, "expert_ratio": 0.2, "source_model_iterations": 3000,
              "dcc_steps_per_round": 2000, "cmd_steps": 12000, "repair_steps": 4000, "eval_episodes": 10}
 dcc = {"source_model_iterations": 5000, "rounds": 3, "steps_per_round": 7000, "batch_size": 32, "lr": 0.0001,
-       "adversarial_weight": 10.0, "dynamics_weight": 100.0, "action_cycle_weight": 30.0, "checkpoint_every": 3500}
+       "adversarial_weight": 10.0, "dynamics_weight": 100.0, "action_cycle_weight": 30.0, "checkpoint_every": 3500,
+       "hidden": [64, 256], "action_hidden": [64, 256], "discriminator_hidden": [64, 64]}
 cmd = {"source_model_iterations": 5000, "steps": 42000, "batch_size": 32, "lr": 0.0001, "adversarial_weight": 10.0,
-       "dynamics_weight": 100.0, "action_cycle_weight": 30.0, "checkpoint_every": 3500}
+       "dynamics_weight": 100.0, "action_cycle_weight": 30.0, "checkpoint_every": 3500, "hidden": [64, 256],
+       "action_hidden": [64, 256], "discriminator_hidden": [64, 64]}
 
 # %%
 import dataclasses
@@ -44,8 +46,6 @@ import pandas as pd
 from IPython.display import display
 
 from cdpc import config, experts, plots
-from cdpc.baselines.cmd import CMDSettings
-from cdpc.baselines.dcc import DCCSettings
 from cdpc.baselines.permuted import PermutedCheck, reacher_symmetries
 from cdpc.envs.pairs import ENV_IDS
 from cdpc.io import write_json
@@ -53,8 +53,8 @@ from cdpc.paths import project_root
 from cdpc.threads import torch_threads
 
 check = config.validate_section("dcc_check", dcc_check)
-config.validate_section("dcc", dcc)
-config.validate_section("cmd", cmd)
+dcc_params = config.validate_section("dcc", dcc)
+cmd_params = config.validate_section("cmd", cmd)
 SOURCE = "Reacher-obsreward-v0"  # the symmetries below are Reacher's
 root = project_root()
 out = root / "data" / "dcc_check"
@@ -63,14 +63,10 @@ figures.mkdir(parents=True, exist_ok=True)
 plots.apply_style()
 
 
-def without(section: dict, *keys: str) -> dict:
-    return {k: v for k, v in section.items() if k not in keys}
-
-
-dcc_settings = DCCSettings(**{**without(dcc, "source_model_iterations"), "steps_per_round": check.dcc_steps_per_round,
-                              "checkpoint_every": check.dcc_steps_per_round})
-cmd_settings = CMDSettings(**{**without(cmd, "source_model_iterations"), "steps": check.cmd_steps,
-                              "checkpoint_every": check.cmd_steps})
+# the weights and networks of params dcc / cmd, the steps of dcc_check (F_src is the check's own)
+dcc_settings = dataclasses.replace(dcc_params, steps_per_round=check.dcc_steps_per_round,
+                                   checkpoint_every=check.dcc_steps_per_round)
+cmd_settings = dataclasses.replace(cmd_params, steps=check.cmd_steps, checkpoint_every=check.cmd_steps)
 repair_settings = dataclasses.replace(dcc_settings, rounds=1, steps_per_round=check.repair_steps // 2,
                                       checkpoint_every=check.repair_steps // 2)
 

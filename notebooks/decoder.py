@@ -34,14 +34,13 @@ task = "reacher-3joints"
 seed = 0
 variant = "cdpc"
 decoder = {"iterations": 500, "batch_pairs": 32, "lr": 0.001, "gamma": 0.99, "beta_dcc": 0.1, "beta_rec": 0.3,
-           "dcc_form": "simulator", "dcc_transitions": 3200, "checkpoint_every": 50}
+           "dcc_form": "simulator", "dcc_transitions": 3200, "checkpoint_every": 50, "hidden": 128, "dropout": 0.1}
 
 # %%
 import pandas as pd
 
 from cdpc import config, data as datasets, experts, plots
-from cdpc.decoder_training import (LOG_FILE, DecoderSettings, PaddedEpisodes, checkpoint_iterations, source_side,
-                                   train_decoder)
+from cdpc.decoder_training import LOG_FILE, checkpoint_iterations, source_side, train_decoder
 from cdpc.envs import pair
 from cdpc.evaluate import preference_accuracy
 from cdpc.io import write_json
@@ -51,11 +50,10 @@ from cdpc.stage import VARIANTS
 from cdpc.study import TaskFiles
 from cdpc.threads import torch_threads
 
-config.validate_section("decoder", decoder)
-config.validate_section("study", {"tasks": config.task_envs([task]), "seeds": [seed]})
+settings = config.validate_section("decoder", decoder)
+config.validate_run(task, seed)
 if variant not in VARIANTS:
     raise config.ParamsError(f"variant = {variant!r} is not allowed: expected one of {', '.join(VARIANTS)}")
-settings = DecoderSettings(**decoder, use_preferences=variant == "cdpc")
 files = TaskFiles(project_root(), task)
 domains = pair(task)
 plots.apply_style()
@@ -73,7 +71,7 @@ source = source_side(domains, experts.load_expert(files.source_expert, device="c
 # %%
 out = files.decoder(seed, variant)
 with torch_threads(1):
-    final = train_decoder(target, labels.train(), source, settings, out, seed=seed)
+    final = train_decoder(target, labels.train(), source, settings, out, seed=seed, use_preferences=variant == "cdpc")
 
 # %% [markdown]
 # ## Losses and preference accuracy
@@ -83,7 +81,7 @@ with torch_threads(1):
 
 # %%
 log = pd.read_csv(out / LOG_FILE)
-episodes = PaddedEpisodes(target)
+episodes = datasets.PaddedEpisodes(target)
 heldout = labels.heldout_pairs()
 accuracy = pd.DataFrame([
     {"iteration": it, "preference_accuracy": preference_accuracy(

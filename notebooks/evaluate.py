@@ -47,12 +47,12 @@ max_episode_steps = 0  # data.max_episode_steps: 0 keeps the env's own episode l
 import pandas as pd
 from IPython.display import display
 
-from cdpc import config, evaluate, experts, plots
+from cdpc import config, evaluate, experts, methods, plots
 from cdpc.decoder_training import checkpoint_iterations, checkpoint_path
-from cdpc.io import write_json, write_text
 from cdpc.models import StateDecoder
 from cdpc.paths import project_root
 from cdpc.protocol import Protocol
+from cdpc.results import StageResults
 from cdpc.study import TaskFiles
 from cdpc.threads import torch_threads
 
@@ -60,7 +60,7 @@ planner_settings = config.validate_section("mpc", mpc)
 eval_settings = config.validate_section("evaluation", evaluation)
 config.validate_section("decoder", {"gamma": gamma}, partial=True)
 config.validate_section("data", {"max_episode_steps": max_episode_steps}, partial=True)
-config.validate_section("study", {"tasks": config.task_envs([task]), "seeds": [seed]})
+config.validate_run(task, seed)
 files = TaskFiles(project_root(), task)
 protocol = Protocol(files, seed, planner=planner_settings, evaluation=eval_settings, gamma=gamma,
                     max_episode_steps=max_episode_steps)
@@ -77,7 +77,7 @@ decoders = {"cdpc": StateDecoder.load(files.decoder(seed, "cdpc") / "decoder.pt"
 policies = {name: protocol.agent(decoder) for name, decoder in decoders.items()}
 for planner in eval_settings.planners:
     if planner != "random_shooting":
-        policies[f"cdpc_{planner}"] = protocol.agent(decoders["cdpc"], planner)
+        policies[methods.planner_method(planner)] = protocol.agent(decoders["cdpc"], planner)
 policies["bc"] = protocol.bc.act
 policies["expert"] = experts.expert_policy(experts.load_expert(files.target_expert, device="cpu"), deterministic=True)
 policies["random"] = evaluate.RandomPolicy(protocol.action_low, protocol.action_high)
@@ -116,16 +116,9 @@ fig = plots.plot_decoder_curve(curve.assign(seed=seed), reference={"expert": val
                                title=f"{task}: decoder performance (seed {seed}, validation episodes)")
 
 # %%
-out = files.metrics(seed)
-out.mkdir(parents=True, exist_ok=True)
-write_text(out / "returns.csv", evaluate.returns_table(returns).to_csv(index=False))
-write_text(out / "curve.csv", curve.to_csv(index=False))
-methods = evaluate.method_metrics(returns, preference_accuracy=accuracy)
-for m, r in returns.items():
-    methods[m]["normalized_score"] = float(evaluate.normalized_score(r.mean(), returns["random"].mean(),
-                                                                     returns["expert"].mean()))
-metrics = {"task": task, "seed": seed, "episodes": eval_settings.episodes,
-           "validation_episodes": eval_settings.validation_episodes, "validation_references": validation_references,
-           "methods": methods}
-write_json(out / "evaluation.json", metrics)
-metrics
+normalized = {m: float(evaluate.normalized_score(r.mean(), returns["random"].mean(), returns["expert"].mean()))
+              for m, r in returns.items()}
+StageResults(files, seed, "evaluate").write(
+    returns, episodes=eval_settings.episodes, curve=curve,
+    per_method={"preference_accuracy": accuracy, "normalized_score": normalized},
+    validation_episodes=eval_settings.validation_episodes, validation_references=validation_references)

@@ -64,7 +64,7 @@ plots.apply_style()
 # %%
 report = experts.train_expert(
     env_id, expert_steps, out,
-    sac=experts.SACSettings.from_dict(sac), seed=params.seed, eval_every=params.eval_every,
+    sac=params.sac, seed=params.seed, eval_every=params.eval_every,
     eval_episodes=params.eval_episodes, checkpoint_every=params.checkpoint_every, work_dir=work, progress=True,
 )
 report

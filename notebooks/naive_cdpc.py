@@ -29,7 +29,8 @@
 # %% tags=["parameters"]
 task = "reacher-3joints"
 seed = 0
-naive = {"iterations": 1000, "batch_pairs": 32, "lr": 0.001, "checkpoint_every": 100, "source_pairs": 5000}
+naive_cdpc = {"iterations": 1000, "batch_pairs": 32, "lr": 0.001, "checkpoint_every": 100, "source_pairs": 5000,
+         "hidden": [64, 64], "equal_threshold": 0.0}
 evaluation = {"episodes": 20, "validation_episodes": 5, "planners": ["random_shooting", "cem", "mppi"]}
 max_episode_steps = 0
 
@@ -39,19 +40,18 @@ from IPython.display import display
 
 from cdpc import config, data as datasets, evaluate, experts, plots
 from cdpc.baselines import RewardModel
-from cdpc.baselines.naive import NaivePolicy, NaiveSettings, checkpoint_iterations, checkpoint_path, train_action_encoder
+from cdpc.baselines.naive_cdpc import NaivePolicy, checkpoint_iterations, checkpoint_path, train_action_encoder
 from cdpc.envs import make_env, pair
-from cdpc.io import write_json, write_text
 from cdpc.models import MLPMap, StateDecoder, StateEncoder
 from cdpc.paths import project_root
+from cdpc.results import StageResults
 from cdpc.study import TaskFiles
 from cdpc.threads import torch_threads
 
-config.validate_section("naive", naive)
+settings = config.validate_section("naive_cdpc", naive_cdpc)
 eval_settings = config.validate_section("evaluation", evaluation)
 config.validate_section("data", {"max_episode_steps": max_episode_steps}, partial=True)
-config.validate_section("study", {"tasks": config.task_envs([task]), "seeds": [seed]})
-settings = NaiveSettings(**naive)
+config.validate_run(task, seed)
 files = TaskFiles(project_root(), task)
 domains = pair(task)
 plots.apply_style()
@@ -69,7 +69,7 @@ env.close()
 # ## Train the action encoder ψ (or resume)
 
 # %%
-out = files.run(seed) / "naive"
+out = files.run(seed) / "naive_cdpc"
 with torch_threads(1):
     action_encoder, log = train_action_encoder(source, state_encoder, reward_model, low, high, settings,
                                                seed=seed, out_dir=out)
@@ -96,12 +96,5 @@ fig = plots.plot_decoder_curve(curve.assign(seed=seed), {}, title=f"{task}: naiv
 display(curve)
 
 # %%
-metrics_dir = files.metrics(seed)
-metrics_dir.mkdir(parents=True, exist_ok=True)
-write_text(metrics_dir / "naive_returns.csv", evaluate.returns_table(returns).to_csv(index=False))
-write_text(metrics_dir / "naive_curve.csv", curve.to_csv(index=False))
-write_json(metrics_dir / "naive.json", {
-    "task": task, "seed": seed, "episodes": eval_settings.episodes,
-    "final_loss": float(log["loss"].tail(50).mean()),
-    "methods": evaluate.method_metrics(returns),
-})
+StageResults(files, seed, "naive_cdpc").write(returns, episodes=eval_settings.episodes, curve=curve,
+                                              final_loss=float(log["loss"].tail(50).mean()))

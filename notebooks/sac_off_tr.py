@@ -41,16 +41,16 @@ from cdpc import config, data as datasets, evaluate, experts
 from cdpc.baselines import train_offline_sac
 from cdpc.baselines.sac_off_tr import true_reward_transitions
 from cdpc.envs import pair
-from cdpc.io import write_json, write_text
 from cdpc.paths import project_root
+from cdpc.results import StageResults, method_metrics
 from cdpc.study import TaskFiles
 from cdpc.threads import torch_threads
 
 config.validate_section("baselines", {"sac_gradient_steps": gradient_steps}, partial=True)
-config.validate_section("experts", {"sac": sac}, partial=True)
+sac_settings = config.validate_section("experts", {"sac": sac}, partial=True).sac
 config.validate_section("evaluation", {"episodes": episodes}, partial=True)
 config.validate_section("data", {"max_episode_steps": max_episode_steps}, partial=True)
-config.validate_section("study", {"tasks": config.task_envs([task]), "seeds": [seed]})
+config.validate_run(task, seed)
 files = TaskFiles(project_root(), task)
 domains = pair(task)
 out = files.run(seed) / "sac_off_tr"
@@ -66,7 +66,7 @@ target = datasets.load_learner_dataset(files.target_dataset)  # the transitions;
 # minibatches come from the buffer's own generator: nothing else in the process shifts it.
 with torch_threads(1):
     sac_tr = train_offline_sac(domains.target_id, target.transitions, true_reward_transitions(files.target_dataset),
-                               gradient_steps=gradient_steps, sac=experts.SACSettings.from_dict(sac), seed=seed)
+                               gradient_steps=gradient_steps, sac=sac_settings, seed=seed)
 experts.save_expert(sac_tr, out / "sac_off_tr.zip")  # byte-stable, hash beside
 
 # %% [markdown]
@@ -77,12 +77,7 @@ with torch_threads(1):
     returns = {"sac_off_tr": evaluate.episode_returns(experts.expert_policy(sac_tr, deterministic=True),
                                                       domains.target_id, episodes,
                                                       max_episode_steps=max_episode_steps, label="sac_off_tr")}
-display(pd.DataFrame(evaluate.method_metrics(returns)).T)
+display(pd.DataFrame(method_metrics(returns)).T)
 
 # %%
-metrics_dir = files.metrics(seed)
-metrics_dir.mkdir(parents=True, exist_ok=True)
-write_text(metrics_dir / "sac_off_tr_returns.csv", evaluate.returns_table(returns).to_csv(index=False))
-write_json(metrics_dir / "sac_off_tr.json", {
-    "task": task, "seed": seed, "episodes": episodes, "methods": evaluate.method_metrics(returns),
-})
+StageResults(files, seed, "sac_off_tr").write(returns, episodes=episodes)

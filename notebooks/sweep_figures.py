@@ -48,7 +48,7 @@ from cdpc.study import SweepFiles, condition_name
 
 config.validate_section("sweeps", {sweep: {"key": key, "values": values, "methods": methods, "tasks": tasks,
                                            "seeds": seeds, "episodes": episodes}}, partial=True)
-config.validate_section("study", {"tasks": config.task_envs(tasks), "seeds": seeds})
+config.validate_study(tasks, seeds)
 files = SweepFiles(project_root(), sweep)
 plots.apply_style()
 

@@ -50,7 +50,7 @@ planner_settings = config.sweep_condition(config.validate_section("mpc", mpc), k
 validation = config.validate_section("evaluation", {"validation_episodes": episodes}, partial=True)
 config.validate_section("decoder", {"gamma": gamma}, partial=True)
 config.validate_section("data", {"max_episode_steps": max_episode_steps}, partial=True)
-config.validate_section("study", {"tasks": config.task_envs([task]), "seeds": [seed]})
+config.validate_run(task, seed)
 files = TaskFiles(project_root(), task)
 protocol = Protocol(files, seed, planner=planner_settings, evaluation=validation, gamma=gamma,
                     max_episode_steps=max_episode_steps)

@@ -48,7 +48,7 @@ from cdpc.paths import project_root
 
 config.validate_section("data", {"seed": seed, "transitions": transitions, "expert_ratio": expert_ratio,
                                  "max_episode_steps": max_episode_steps}, partial=True)
-config.validate_section("preferences", preferences)
+preference_settings = config.validate_section("preferences", preferences)
 env_id = config.target_env_id(env)
 root = project_root()
 out = root / "data" / "target" / env
@@ -92,7 +92,7 @@ fig = plots.plot_return_histogram(by_behaviour, title=f"{env}: returns in D_tar"
 # much the labels reveal.
 
 # %%
-labels = datasets.make_preferences(returns, datasets.PreferenceSettings(**preferences))
+labels = datasets.make_preferences(returns, preference_settings)
 labels.save(out / "preferences")
 train = labels.train()
 scores = datasets.fit_bradley_terry(train, labels.n_trajectories)

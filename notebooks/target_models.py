@@ -49,7 +49,7 @@ from cdpc.threads import torch_threads
 
 settings = config.validate_section("target_models", target_models)
 config.validate_section("decoder", {"dcc_form": dcc_form}, partial=True)
-config.validate_section("study", {"tasks": config.task_envs([task]), "seeds": [seed]})
+config.validate_run(task, seed)
 files = TaskFiles(project_root(), task)
 out = files.models(seed)
 out.mkdir(parents=True, exist_ok=True)

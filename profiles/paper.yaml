@@ -56,6 +56,6 @@ decoder:
 evaluation:
   episodes: 50
   validation_episodes: 10
-cat:
+cat_tr:
   timesteps: 2000000
   checkpoint_every: 204800

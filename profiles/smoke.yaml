@@ -46,12 +46,12 @@ baselines:
 evaluation:
   episodes: 2
   validation_episodes: 1
-naive:
+naive_cdpc:
   iterations: 4
   batch_pairs: 4
   checkpoint_every: 2
   source_pairs: 20
-cat:
+cat_tr:
   timesteps: 128
   n_steps: 64
   n_epochs: 1

@@ -1,4 +1,4 @@
-"""Shared test helpers: the project root, and a copy of the project to run stages in."""
+"""Shared test helpers: the project root, params sections, and a copy of the project to run stages in."""
 
 from __future__ import annotations
 
@@ -12,6 +12,8 @@ os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 if os.environ.get("PYTEST_XDIST_WORKER"):
     os.environ.setdefault("OMP_NUM_THREADS", "1")
 
+import dataclasses
+import functools
 import shutil
 from pathlib import Path
 
@@ -37,6 +39,24 @@ def make_project_copy(dest: Path, profile: str = "smoke", overrides: dict | None
     raw = config.merge(raw, overrides or {})
     (dest / "params.yaml").write_text(yaml.safe_dump(raw, sort_keys=False))
     return dest
+
+
+@functools.lru_cache(maxsize=None)
+def _params(profile: str | None) -> config.Params:
+    return config.load(ROOT / "params.yaml", profile=profile)
+
+
+def section(name: str, profile: str | None = None, **overrides):
+    """A params section as the library takes it: params.yaml's (or a profile's), `overrides` replaced.
+
+    name: a section ("decoder") or a subsection ("experts.sac"). The overrides are not
+    validated: a test may give the library what params.yaml does not allow (labels without
+    held-out pairs, say).
+    """
+    value = _params(profile)
+    for part in name.split("."):
+        value = getattr(value, part)
+    return dataclasses.replace(value, **overrides)
 
 
 @pytest.fixture
@@ -66,7 +86,7 @@ def project_copy(tmp_path: Path):
 # share the rest.
 LONG_TESTS = ("test_dvc_repro_is_incremental", "test_halfcheetah_3legs_runs_every_cdpc_stage",
               "test_a_sweep_runs_end_to_end_on_validation_episodes",
-              "test_zeroed_rewards_change_no_output_of_a_reward_free_stage")
+              "test_zeroed_rewards_change_no_output_of_a_reward_free_stage", "test_the_worked_examples_run")
 
 
 def pytest_collection_modifyitems(items: list) -> None:

@@ -8,14 +8,17 @@ map is known.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
 from torch import nn
 
+from cdpc import config
 from cdpc.baselines import correspondence as corr
-from cdpc.baselines.cmd import CMDSettings, train_cmd
-from cdpc.baselines.dcc import DCCSettings, checkpoint_iterations, train_dcc
+from cdpc.baselines.cmd import train_cmd
+from cdpc.baselines.dcc import checkpoint_iterations, train_dcc
 from cdpc.baselines.permuted import (
     PermutedObservation,
     correspondence_error,
@@ -27,6 +30,7 @@ from cdpc.data import Episode, SourceDataset, TargetDataset
 from cdpc.data.arrays import flat_layout
 from cdpc.models import MLPMap
 from cdpc.threads import torch_threads
+from conftest import section
 
 STATE_PERMUTATION, ACTION_PERMUTATION = np.array([2, 0, 1]), np.array([1, 0])
 B = np.array([[0.5, 0.0], [0.0, 0.5], [0.3, -0.3]])
@@ -89,7 +93,15 @@ def synthetic():
     return source, target
 
 
-SMALL = dict(batch_size=64, lr=1e-3, hidden=(64, 64), action_hidden=(32, 32), discriminator_hidden=(32, 32))
+SMALL = dict(batch_size=64, lr=1e-3, hidden=[64, 64], action_hidden=[32, 32], discriminator_hidden=[32, 32])
+
+
+def dcc_settings(**overrides) -> config.DCCParams:
+    return section("dcc", **overrides)
+
+
+def cmd_settings(**overrides) -> config.CMDParams:
+    return section("cmd", **overrides)
 
 
 # ------------------------------------------------------------------ losses by hand
@@ -141,18 +153,23 @@ def test_correspondence_error_scale_and_symmetry():
 
 def test_training_refuses_source_data_as_target(synthetic, tmp_path):
     source, _ = synthetic
-    for train, settings in ((train_dcc, DCCSettings(rounds=1, steps_per_round=1)), (train_cmd, CMDSettings(steps=1))):
+    for train, settings in ((train_dcc, dcc_settings(rounds=1, steps_per_round=1)), (train_cmd, cmd_settings(steps=1))):
         with pytest.raises(TypeError, match="target must be the learner's TargetDataset"):
             train(source, source, ExactSourceModel(), settings, seed=0, out_dir=tmp_path, progress=False)
 
 
 def test_settings_name_the_bad_field():
-    with pytest.raises(ValueError, match="steps_per_round"):
-        DCCSettings(steps_per_round=0)
-    with pytest.raises(ValueError, match="dynamics_weight"):
-        CMDSettings(dynamics_weight=-1.0)
-    with pytest.raises(ValueError, match="hidden"):
-        DCCSettings(hidden=())
+    def validate(name: str, **bad):
+        return config.validate_section(name, {**dataclasses.asdict(section(name)), **bad})
+
+    with pytest.raises(config.ParamsError, match="dcc.steps_per_round = 0"):
+        validate("dcc", steps_per_round=0)
+    with pytest.raises(config.ParamsError, match="cmd.dynamics_weight = -1.0"):
+        validate("cmd", dynamics_weight=-1.0)
+    with pytest.raises(config.ParamsError, match=r"dcc.hidden = \[\]"):
+        validate("dcc", hidden=[])
+    with pytest.raises(TypeError, match="params section dcc"):
+        train_dcc(None, None, None, cmd_settings(), seed=0, out_dir="unused")
 
 
 # ------------------------------------------------------------------ checkpoints and resume
@@ -166,8 +183,8 @@ def map_weights(result) -> list[torch.Tensor]:
 @pytest.mark.parametrize("method", ["dcc", "cmd"])
 def test_killed_run_resumes_bit_identically(synthetic, tmp_path, monkeypatch, method):
     source, target = synthetic
-    train, settings = {"dcc": (train_dcc, DCCSettings(rounds=1, steps_per_round=4, checkpoint_every=3, **SMALL)),
-                       "cmd": (train_cmd, CMDSettings(steps=8, checkpoint_every=3, **SMALL))}[method]
+    train, settings = {"dcc": (train_dcc, dcc_settings(rounds=1, steps_per_round=4, checkpoint_every=3, **SMALL)),
+                       "cmd": (train_cmd, cmd_settings(steps=8, checkpoint_every=3, **SMALL))}[method]
     whole = train(target, source, ExactSourceModel(), settings, seed=3, out_dir=tmp_path / "whole", progress=False)
     assert checkpoint_iterations(tmp_path / "whole") == [0, 3, 6, 8]
     assert list(whole.log["step"]) == list(range(1, 9)) and (tmp_path / "whole" / "training_log.csv").exists()
@@ -199,7 +216,7 @@ def test_killed_run_resumes_bit_identically(synthetic, tmp_path, monkeypatch, me
 
 def test_dcc_recovers_a_permutation_through_the_dynamics(synthetic, tmp_path):
     source, target = synthetic
-    settings = DCCSettings(rounds=2, steps_per_round=400, checkpoint_every=10_000, **SMALL)
+    settings = dcc_settings(rounds=2, steps_per_round=400, checkpoint_every=10_000, **SMALL)
     states = synthetic_transitions(2000, seed=5)[0]
     result = train_dcc(target, source, ExactSourceModel(), settings, seed=0, out_dir=tmp_path / "dcc", progress=False)
     untrained = MLPMap.load(tmp_path / "dcc" / "checkpoints" / "state_map_00000.pt")
@@ -217,7 +234,7 @@ def test_dcc_recovers_a_permutation_through_the_dynamics(synthetic, tmp_path):
 def test_adversarial_term_alone_does_not_identify_it(synthetic, tmp_path):
     """The negative control: without the dynamics cycle the same run does not find the truth."""
     source, target = synthetic
-    settings = DCCSettings(rounds=2, steps_per_round=400, checkpoint_every=10_000, dynamics_weight=0.0, **SMALL)
+    settings = dcc_settings(rounds=2, steps_per_round=400, checkpoint_every=10_000, dynamics_weight=0.0, **SMALL)
     result = train_dcc(target, source, ExactSourceModel(), settings, seed=0, out_dir=tmp_path / "gan", progress=False)
     assert correspondence_error(result.state_map, synthetic_transitions(2000, seed=5)[0], STATE_PERMUTATION) > 0.5
 
@@ -261,7 +278,7 @@ def test_permuted_check_on_reacher_at_toy_scale(tmp_path):
     check = PermutedCheck("cdpc/Reacher-obsreward-v0", expert, transitions=300, expert_ratio=0.2, seed=0,
                           source_model_iterations=5, eval_episodes=1, symmetries=[reacher_mirror(2)], progress=False)
     assert sorted(check.obs_permutation) == list(range(10)) and np.isfinite(check.expert_return)
-    result = check.train(DCCSettings(rounds=1, steps_per_round=5, checkpoint_every=100), tmp_path / "dcc")
+    result = check.train(dcc_settings(rounds=1, steps_per_round=5, checkpoint_every=100), tmp_path / "dcc")
     measured = check.measure(result.state_map, result.target_action_map)
     assert np.isfinite([measured["correspondence_error"], measured["mapped_return"]]).all()
     assert len(measured["per_coordinate_error"]) == 10 and len(result.log) == 10
@@ -279,8 +296,8 @@ def test_permuted_check_on_reacher_at_toy_scale(tmp_path):
     assert check.measure(exact.state_map, exact.target_action_map)["correspondence_error"] < 1e-10
     assert check.objective(exact)["action_cycle"] < 1e-6
     # and training can start from given maps
-    started = check.train(DCCSettings(rounds=1, steps_per_round=2, checkpoint_every=100, hidden=(32, 32),
-                                      action_hidden=(16, 16)), tmp_path / "from_truth", initial_maps=truth)
+    started = check.train(dcc_settings(rounds=1, steps_per_round=2, checkpoint_every=100, hidden=[32, 32],
+                                       action_hidden=[16, 16]), tmp_path / "from_truth", initial_maps=truth)
     assert check.measure(started.state_map, started.target_action_map)["correspondence_error"] < 0.2
 
 

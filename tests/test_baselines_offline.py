@@ -21,7 +21,6 @@ from cdpc.baselines import (
 )
 from cdpc.baselines.sac_off_tr import true_reward_transitions
 from cdpc.data import (
-    PreferenceSettings,
     TargetDataset,
     collect_episodes,
     load_learner_dataset,
@@ -30,11 +29,11 @@ from cdpc.data import (
     write_dataset,
 )
 from cdpc.data.arrays import flat_layout
-from cdpc.experts import SACSettings
 from cdpc.threads import torch_threads
+from conftest import section
 
 ENV = "cdpc/Reacher-3joints-v0"
-SMALL_SAC = SACSettings(batch_size=32, net_arch=(32, 32))
+SMALL_SAC = section("experts.sac", batch_size=32, net_arch=[32, 32])
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -72,8 +71,8 @@ def synthetic():
         "observations": observations, "actions": actions, "terminations": terminations,
         "truncations": [np.r_[np.zeros(n - 1, bool), True] for n in lengths]}))
     returns = np.array([hidden_reward(o[1:]).sum() for o in observations])
-    settings = PreferenceSettings(n_pairs=300, n_heldout_pairs=100, heldout_fraction=0.3,
-                                  equal_threshold=0.05 * returns.std(), seed=1)
+    settings = section("preferences", n_pairs=300, n_heldout_pairs=100, heldout_fraction=0.3,
+                       equal_threshold=0.05 * returns.std(), seed=1)
     labels = make_preferences(returns, settings)
     model, losses = train_reward_model(dataset, labels, iterations=400, batch_pairs=32, lr=1e-3, seed=2,
                                        hidden=(64, 64), progress=False)

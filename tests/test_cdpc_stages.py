@@ -34,14 +34,14 @@ def test_halfcheetah_3legs_runs_every_cdpc_stage(project_copy):
                        ("decoder", "halfcheetah-3legs/0/no_pref"), ("evaluate", "halfcheetah-3legs/0"),
                        ("baselines", "halfcheetah-3legs/0"), ("sac_off_tr", "halfcheetah-3legs/0"),
                        ("dcc", "halfcheetah-3legs/0"), ("cmd", "halfcheetah-3legs/0"),
-                       ("cat_tr", "halfcheetah-3legs/0"), ("naive", "halfcheetah-3legs/0"),
+                       ("cat_tr", "halfcheetah-3legs/0"), ("naive_cdpc", "halfcheetah-3legs/0"),
                        ("cdpc_figures", "halfcheetah-3legs")))
     run = project / "data" / "cdpc" / "halfcheetah-3legs" / "seed0"
     assert (run / "models" / "source_dynamics.pt").is_file()
     assert sorted(p.name for p in (run / "decoder_cdpc" / "checkpoints").iterdir()) == [
         "decoder_00000.pt", "decoder_00000.pt.sha256", "decoder_00002.pt", "decoder_00002.pt.sha256",
         "decoder_00004.pt", "decoder_00004.pt.sha256"]  # each with the SHA-256 it is checked by on load
-    evaluation = json.loads((project / "metrics" / "cdpc" / "halfcheetah-3legs" / "seed0" / "evaluation.json").read_text())
+    evaluation = json.loads((project / "metrics" / "cdpc" / "halfcheetah-3legs" / "seed0" / "evaluate.json").read_text())
     assert evaluation["episodes"] == 2
     for method in ("cdpc", "cdpc_no_pref", "untrained_decoder", "bc", "expert", "random", "zero_action"):
         assert isinstance(evaluation["methods"][method]["return_mean"], float), method

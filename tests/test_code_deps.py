@@ -84,8 +84,8 @@ def test_stage_deps_cover_its_notebooks_imports(name):
 
 def test_the_closure_follows_lazy_and_package_imports():
     closure = {str(p.relative_to(ROOT)) for p in import_closure(ROOT / "notebooks" / "cat_tr.py")}
-    # cat.py imports experts inside a function; cdpc.envs runs its package __init__ first.
-    assert {"cdpc/baselines/cat.py", "cdpc/experts.py", "cdpc/envs/__init__.py", "cdpc/__init__.py"} <= closure
+    # cat_tr.py imports experts inside a function; cdpc.envs runs its package __init__ first.
+    assert {"cdpc/baselines/cat_tr.py", "cdpc/experts.py", "cdpc/envs/__init__.py", "cdpc/__init__.py"} <= closure
 
 
 def test_the_check_catches_a_missing_module():

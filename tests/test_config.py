@@ -238,8 +238,8 @@ def test_profiles_replace_env_mappings_whole():
     ("target_models", "bc_top_fraction", 0.0, "(0, 1]"),
     ("dcc", "rounds", 0, "integer >= 1"),
     ("cmd", "lr", 0.0, "> 0"),
-    ("cat", "timesteps", "2e6", "integer"),
-    ("naive", "batch_pairs", -1, "integer >= 1"),
+    ("cat_tr", "timesteps", "2e6", "integer"),
+    ("naive_cdpc", "batch_pairs", -1, "integer >= 1"),
     ("dcc_check", "expert_ratio", 1.5, "[0, 1]"),
 ])
 def test_cdpc_params(raw, section, key, value, expected):
@@ -254,9 +254,9 @@ def test_more_elites_than_samples_is_refused(raw):
 
 
 def test_cat_checkpoints_fall_between_rollouts(raw):
-    raw["cat"]["checkpoint_every"] = raw["cat"]["n_steps"] + 1
+    raw["cat_tr"]["checkpoint_every"] = raw["cat_tr"]["n_steps"] + 1
     message = _error(raw)
-    assert "cat.checkpoint_every" in message and "multiple of cat.n_steps" in message
+    assert "cat_tr.checkpoint_every" in message and "multiple of cat_tr.n_steps" in message
 
 
 def test_choices_match_the_library():

@@ -20,7 +20,6 @@ from cdpc.data import (
     DatasetCorruptError,
     DatasetMismatchError,
     PreferenceLabels,
-    PreferenceSettings,
     check_metadata,
     collect_episodes,
     fit_bradley_terry,
@@ -34,10 +33,17 @@ from cdpc.data import (
     win_rate_scores,
     write_dataset,
 )
+from cdpc import config
 from cdpc.data import ranking, store
+from conftest import section
 
 ENV = "cdpc/Reacher-3joints-v0"
 METADATA = {"domain": "target", "params": {"transitions": 520, "expert_ratio": 0.4}, "seed": 3}
+
+
+def preference_settings(**values) -> config.PreferenceParams:
+    """params.yaml's preferences section without held-out pairs, `values` replaced."""
+    return section("preferences", **{"n_heldout_pairs": 0, "heldout_fraction": 0.0, **values})
 
 
 def expert(obs: np.ndarray) -> np.ndarray:
@@ -260,7 +266,7 @@ def _numbers(obj):
 
 def test_zeroing_the_stored_rewards_after_labelling_changes_nothing_a_learner_computes(episodes, tmp_path):
     path = write_dataset(tmp_path / "target", episodes, env_id=ENV, metadata=METADATA)
-    settings = PreferenceSettings(n_pairs=25, n_heldout_pairs=3, heldout_fraction=0.3, seed=1)
+    settings = preference_settings(n_pairs=25, n_heldout_pairs=3, heldout_fraction=0.3, seed=1)
     make_preferences(true_returns(path), settings).save(tmp_path / "labels.npz")
 
     def what_a_reward_free_learner_computes():
@@ -297,17 +303,17 @@ def _trained_weights(view, labels, folder) -> list[bytes]:
     import torch
 
     from cdpc.baselines import train_reward_model
-    from cdpc.baselines.cmd import CMDSettings, train_cmd
+    from cdpc.baselines.cmd import train_cmd
     from cdpc.baselines.correspondence import fit_source_model
-    from cdpc.baselines.dcc import DCCSettings, train_dcc
+    from cdpc.baselines.dcc import train_dcc
     from cdpc.data import SourceDataset
-    from cdpc.decoder_training import DecoderSettings, SourceSide, train_decoder
+    from cdpc.decoder_training import SourceSide, train_decoder
     from cdpc.envs.source_rewards import reacher_reward
     from cdpc.models import BCPolicy, EnsembleDynamics, Normalizer, StateDecoder, train_bc, train_dynamics
 
     side = SourceSide(reward=reacher_reward, policy=lambda s, g: torch.zeros(len(s), 2), step=lambda s, a: s,
                       state_dim=10, action_dim=2, state_normalizer=Normalizer(10))
-    settings = DecoderSettings(iterations=3, batch_pairs=4, dcc_transitions=16, checkpoint_every=3, hidden=8)
+    settings = section("decoder", iterations=3, batch_pairs=4, dcc_transitions=16, checkpoint_every=3, hidden=8)
     decoder = StateDecoder.load(train_decoder(view, labels.train(), side, settings, folder, seed=0, progress=False))
     torch.manual_seed(0)
     dynamics = EnsembleDynamics(view.observations.shape[1], view.actions.shape[1], members=2, hidden=8, layers=1)
@@ -322,9 +328,9 @@ def _trained_weights(view, labels, folder) -> list[bytes]:
                            rewards=np.zeros(view.n_transitions), behaviour=np.array(["random"] * view.n_episodes))
     source_model = fit_source_model(source, hidden=8, layers=1, iterations=3, seed=0, progress=False)
     small = dict(batch_size=8, checkpoint_every=2, hidden=(8,), action_hidden=(8,), discriminator_hidden=(8,))
-    dcc = train_dcc(view, source, source_model, DCCSettings(rounds=1, steps_per_round=1, **small), seed=0,
+    dcc = train_dcc(view, source, source_model, section("dcc", rounds=1, steps_per_round=1, **small), seed=0,
                     out_dir=folder / "dcc", progress=False)
-    cmd = train_cmd(view, source, source_model, CMDSettings(steps=2, **small), seed=0, out_dir=folder / "cmd",
+    cmd = train_cmd(view, source, source_model, section("cmd", steps=2, **small), seed=0, out_dir=folder / "cmd",
                     progress=False)
     learners = (decoder, dynamics, bc, reward_model, dcc.state_map, dcc.source_action_map, cmd.state_map)
     return [p.detach().numpy().tobytes() for model in learners for p in model.parameters()]
@@ -376,7 +382,7 @@ def test_only_privileged_code_names_the_true_reward_accessors():
     ("notebooks/baselines.py", "from cdpc.baselines.sac_off_tr import true_reward_transitions"),
     ("cdpc/decoder_training.py", "from cdpc.data.store import read_episode_fields"),
     ("notebooks/sweep_planner.py", "import h5py"),
-    ("cdpc/baselines/naive.py", "from minari import load_dataset"),
+    ("cdpc/baselines/naive_cdpc.py", "from minari import load_dataset"),
 ])
 def test_the_firewall_scan_catches_a_planted_leak(path, leak):
     assert firewall_offenders({path: f"import numpy as np\n{leak}\n"})
@@ -393,7 +399,7 @@ def synthetic_returns():
 
 def test_deterministic_labels_agree_with_the_returns(synthetic_returns):
     R = synthetic_returns
-    labels = make_preferences(R, PreferenceSettings(n_pairs=2000, seed=2))
+    labels = make_preferences(R, preference_settings(n_pairs=2000, seed=2))
     assert set(np.unique(labels.label)) <= {0.0, 1.0}
     assert np.array_equal(labels.label == 1.0, R[labels.first] > R[labels.second])
     assert 0.4 < labels.label.mean() < 0.6  # pairs are shown in random order
@@ -403,7 +409,7 @@ def test_deterministic_labels_agree_with_the_returns(synthetic_returns):
 
 def test_bradley_terry_labels_follow_the_sigmoid(synthetic_returns):
     R = synthetic_returns
-    settings = PreferenceSettings(n_pairs=20000, teacher="bradley_terry", temperature=0.5, seed=3)
+    settings = preference_settings(n_pairs=20000, teacher="bradley_terry", temperature=0.5, seed=3)
     labels = make_preferences(R, settings)
     p_first = 1 / (1 + np.exp(-(R[labels.first] - R[labels.second]) / 0.5))
     for low, high in ((0.0, 0.3), (0.3, 0.7), (0.7, 1.0)):
@@ -416,7 +422,7 @@ def test_bradley_terry_labels_follow_the_sigmoid(synthetic_returns):
 @pytest.mark.parametrize("ratio", [0.1, 0.2, 0.5])
 def test_flip_ratio_measured_on_a_large_sample(synthetic_returns, ratio):
     R = synthetic_returns
-    settings = PreferenceSettings(n_pairs=20000, seed=4, flip_ratio=ratio)
+    settings = preference_settings(n_pairs=20000, seed=4, flip_ratio=ratio)
     labels = make_preferences(R, settings)
     truth = (R[labels.first] > R[labels.second]).astype(float)
     assert abs(np.mean(labels.label != truth) - ratio) < 0.02
@@ -426,7 +432,7 @@ def test_flip_ratio_measured_on_a_large_sample(synthetic_returns, ratio):
 
 def test_equal_threshold_gives_equal_labels():
     R = np.arange(40, dtype=float)
-    labels = make_preferences(R, PreferenceSettings(n_pairs=500, equal_threshold=2.0, flip_ratio=0.5, seed=5))
+    labels = make_preferences(R, preference_settings(n_pairs=500, equal_threshold=2.0, flip_ratio=0.5, seed=5))
     diff = np.abs(R[labels.first] - R[labels.second])
     assert np.array_equal(labels.label == 0.5, diff <= 2.0)
     assert 0 < (labels.label == 0.5).sum() < 500
@@ -434,7 +440,7 @@ def test_equal_threshold_gives_equal_labels():
 
 def test_heldout_pairs_never_share_a_trajectory_with_training_pairs(synthetic_returns):
     R = synthetic_returns
-    settings = PreferenceSettings(n_pairs=3000, n_heldout_pairs=400, heldout_fraction=0.25, flip_ratio=0.5, seed=6)
+    settings = preference_settings(n_pairs=3000, n_heldout_pairs=400, heldout_fraction=0.25, flip_ratio=0.5, seed=6)
     labels = make_preferences(R, settings)
     train, held = labels.train(), labels.heldout_pairs()
     assert (len(train), len(held)) == (3000, 400)
@@ -446,8 +452,8 @@ def test_heldout_pairs_never_share_a_trajectory_with_training_pairs(synthetic_re
 
 
 def test_labels_are_reproducible_and_round_trip(synthetic_returns, tmp_path):
-    settings = PreferenceSettings(n_pairs=300, n_heldout_pairs=20, heldout_fraction=0.1,
-                                  teacher="bradley_terry", flip_ratio=0.1, seed=8)
+    settings = preference_settings(n_pairs=300, n_heldout_pairs=20, heldout_fraction=0.1,
+                                   teacher="bradley_terry", flip_ratio=0.1, seed=8)
     a, b = make_preferences(synthetic_returns, settings), make_preferences(synthetic_returns, settings)
     assert all(np.array_equal(getattr(a, n), getattr(b, n)) for n in ("first", "second", "label", "heldout"))
     c = make_preferences(synthetic_returns, dataclasses.replace(settings, seed=9))
@@ -466,26 +472,35 @@ def test_labels_are_reproducible_and_round_trip(synthetic_returns, tmp_path):
 
 
 @pytest.mark.parametrize("kwargs, message", [
-    ({"flip_ratio": 1.5}, r"flip_ratio must be in \[0, 1\], got 1.5"),
-    ({"teacher": "oracle"}, "teacher must be one of deterministic, bradley_terry; got 'oracle'"),
-    ({"temperature": 0.0}, "temperature must be > 0"),
-    ({"equal_threshold": -1.0}, "equal_threshold must be >= 0"),
-    ({"n_pairs": 0}, "n_pairs must be an integer >= 1"),
-    ({"heldout_fraction": 1.0}, r"heldout_fraction must be in \[0, 1\)"),
-    ({"n_heldout_pairs": 5}, "n_heldout_pairs=5 needs heldout_fraction > 0"),
+    ({"flip_ratio": 1.5}, r"preferences.flip_ratio = 1.5 is not allowed: expected a probability in \[0, 1\]"),
+    ({"teacher": "oracle"}, "preferences.teacher = 'oracle' is not allowed: expected one of deterministic, "
+                            "bradley_terry"),
+    ({"temperature": 0.0}, "preferences.temperature = 0.0 is not allowed: expected a finite number > 0"),
+    ({"equal_threshold": -1.0}, "preferences.equal_threshold = -1.0 is not allowed: expected a finite number >= 0"),
+    ({"n_pairs": 0}, "preferences.n_pairs = 0 is not allowed: expected an integer >= 1"),
+    ({"heldout_fraction": 1.0}, r"preferences.heldout_fraction = 1.0 is not allowed: expected a share in \(0, 1\)"),
+    ({"heldout_fraction": 0.0}, r"preferences.heldout_fraction = 0.0 is not allowed: expected a share in \(0, 1\)"),
+    ({"n_heldout_pairs": 0}, "preferences.n_heldout_pairs = 0 is not allowed: expected an integer >= 1"),
 ])
 def test_bad_settings_are_refused_with_the_parameter_named(kwargs, message):
-    with pytest.raises(ValueError, match=message):
-        PreferenceSettings(**{"n_pairs": 10, **kwargs})
+    with pytest.raises(config.ParamsError, match=message):
+        config.validate_section("preferences", {**dataclasses.asdict(section("preferences")), **kwargs})
+
+
+def test_labels_without_heldout_pairs_round_trip(synthetic_returns, tmp_path):
+    """Settings params.yaml does not allow (no held-out pairs) still load back: a header is a record, not params."""
+    settings = preference_settings(n_pairs=10)
+    make_preferences(synthetic_returns, settings).save(tmp_path / "labels.npz")
+    assert PreferenceLabels.load(tmp_path / "labels.npz", settings).settings == settings
 
 
 def test_impossible_requests_are_refused():
     with pytest.raises(ValueError, match="n_pairs=46 is more than the 45 distinct pairs of 10 trajectories"):
-        make_preferences(np.arange(10.0), PreferenceSettings(n_pairs=46))
+        make_preferences(np.arange(10.0), preference_settings(n_pairs=46))
     with pytest.raises(ValueError, match="n_heldout_pairs"):
-        make_preferences(np.arange(10.0), PreferenceSettings(n_pairs=5, n_heldout_pairs=5, heldout_fraction=0.3))
+        make_preferences(np.arange(10.0), preference_settings(n_pairs=5, n_heldout_pairs=5, heldout_fraction=0.3))
     with pytest.raises(ValueError, match="returns must be"):
-        make_preferences(np.array([1.0, np.nan]), PreferenceSettings(n_pairs=1))
+        make_preferences(np.array([1.0, np.nan]), preference_settings(n_pairs=1))
 
 
 # ------------------------------------------------------------------ ranking
@@ -493,7 +508,7 @@ def test_impossible_requests_are_refused():
 
 def test_bradley_terry_ranking_recovers_the_returns_from_labels_alone():
     R = np.random.default_rng(11).normal(size=200)
-    labels = make_preferences(R, PreferenceSettings(n_pairs=3000, seed=12))
+    labels = make_preferences(R, preference_settings(n_pairs=3000, seed=12))
     scores = fit_bradley_terry(labels, 200)
     assert spearman(scores, R) > 0.9
     assert np.array_equal(scores, fit_bradley_terry(labels, 200))  # deterministic

@@ -7,18 +7,21 @@ checkable by hand, and a step of training costs milliseconds.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pandas as pd
 import pytest
 import torch
 
-from cdpc import losses
-from cdpc.data import PreferenceSettings, TargetDataset, make_preferences
+from cdpc import config, losses
+from cdpc.data import TargetDataset, make_preferences
 from cdpc.data.source import SourceDataset
-from cdpc.decoder_training import (LOG_FILE, DecoderSettings, PaddedEpisodes, SourceSide, checkpoint_iterations,
-                                   decoded_returns, train_decoder)
+from cdpc.data import PaddedEpisodes
+from cdpc.decoder_training import LOG_FILE, SourceSide, checkpoint_iterations, train_decoder
 from cdpc.evaluate import preference_accuracy
 from cdpc.models import Normalizer, StateDecoder
+from conftest import section
 
 MIX = np.array([[1.0, 0.5, -0.3], [0.2, -1.0, 0.8]])  # source (2) -> target (3)
 EPISODES, STEPS = 40, 10
@@ -49,22 +52,16 @@ def toy():
         terminations=np.zeros(EPISODES * STEPS, bool), truncations=np.zeros(EPISODES * STEPS, bool),
         episode_lengths=np.full(EPISODES, STEPS))
     returns = source[:, 1:, 0].sum(1)  # the true source return of each trajectory (actions 0)
-    labels = make_preferences(returns, PreferenceSettings(n_pairs=200, n_heldout_pairs=40, heldout_fraction=0.25))
+    labels = make_preferences(returns, section("preferences", n_pairs=200, n_heldout_pairs=40, heldout_fraction=0.25))
     side = SourceSide(reward=toy_reward, policy=lambda s, g: torch.zeros(len(s), 1), step=toy_step,
                       state_dim=2, action_dim=1, state_normalizer=Normalizer.from_data(source.reshape(-1, 2)))
     return dataset, labels, side, source
 
 
-def settings(**overrides) -> DecoderSettings:
+def settings(**overrides) -> config.DecoderParams:
+    """params.yaml's decoder section, smaller."""
     base = dict(iterations=60, batch_pairs=16, lr=3e-3, dcc_transitions=64, checkpoint_every=20, hidden=16)
-    return DecoderSettings(**{**base, **overrides})
-
-
-def test_decoded_returns_mask_padding_and_discount():
-    decoded = torch.tensor([[[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [9.0, 0.0]]])  # last step is padding
-    mask = torch.tensor([[True, True, False]])
-    ret = decoded_returns(decoded, mask, toy_reward, 1, gamma=0.5)
-    assert ret.item() == pytest.approx(1.0 + 0.5 * 2.0)
+    return section("decoder", **{**base, **overrides})
 
 
 def test_padded_episodes_repeat_the_last_state():
@@ -125,8 +122,8 @@ def test_a_killed_run_resumes_to_the_same_decoder(toy, tmp_path, monkeypatch):
 
 def test_without_preferences_the_loss_has_no_pref_term(toy, tmp_path):
     dataset, labels, side, _ = toy
-    s = settings(iterations=5, use_preferences=False)
-    train_decoder(dataset, labels.train(), side, s, tmp_path, seed=0, progress=False)
+    s = settings(iterations=5)
+    train_decoder(dataset, labels.train(), side, s, tmp_path, seed=0, use_preferences=False, progress=False)
     log = pd.read_csv(tmp_path / LOG_FILE)
     expected = s.beta_dcc * log["dcc"] + s.beta_rec * log["rec"]
     np.testing.assert_allclose(log["loss"], expected, rtol=1e-4)
@@ -152,7 +149,9 @@ def test_the_decoder_refuses_anything_but_the_learners_view(toy, tmp_path):
         train_decoder(with_rewards, labels.train(), side, settings(iterations=1), tmp_path, seed=0, progress=False)
 
 
-@pytest.mark.parametrize("bad", [dict(dcc_form="gan"), dict(iterations=0), dict(gamma=1.5), dict(dropout=1.0)])
+@pytest.mark.parametrize("bad", [dict(dcc_form="gan"), dict(iterations=0), dict(gamma=1.5), dict(dropout=1.0),
+                                 dict(hidden=0), dict(beta_dcc=-0.1)])
 def test_bad_settings_are_refused(bad):
-    with pytest.raises(ValueError):
-        settings(**bad)
+    (key, value), = bad.items()
+    with pytest.raises(config.ParamsError, match=f"decoder.{key} = {value!r} is not allowed"):
+        config.validate_section("decoder", {**dataclasses.asdict(section("decoder")), **bad})

@@ -8,9 +8,10 @@ import torch
 from torch import nn
 
 from cdpc import evaluate
-from cdpc.data import PreferenceLabels, PreferenceSettings, TargetDataset
-from cdpc.decoder_training import PaddedEpisodes
+from cdpc.data import PreferenceLabels, TargetDataset
+from cdpc.data import PaddedEpisodes
 from cdpc.experts import evaluate_returns
+from conftest import section
 
 
 class FirstCoordinate(nn.Module):
@@ -35,7 +36,7 @@ def _dataset(values: list[list[float]]) -> TargetDataset:
 def _labels(first, second, label) -> PreferenceLabels:
     n = len(first)
     return PreferenceLabels(first=np.array(first), second=np.array(second), label=np.array(label, dtype=float),
-                            heldout=np.ones(n, bool), n_trajectories=4, settings=PreferenceSettings(n_pairs=1))
+                            heldout=np.ones(n, bool), n_trajectories=4, settings=section("preferences", n_pairs=1))
 
 
 def test_preference_accuracy_by_hand():

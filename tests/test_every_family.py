@@ -12,8 +12,9 @@ import pytest
 
 from cdpc import config, data as datasets, experts
 from cdpc.envs import ENV_IDS, make_env
+from conftest import section
 
-TINY_SAC = experts.SACSettings(buffer_size=2000, learning_starts=50, batch_size=32, net_arch=(32, 32))
+TINY_SAC = section("experts.sac", buffer_size=2000, learning_starts=50, batch_size=32, net_arch=[32, 32])
 
 
 @pytest.mark.parametrize("key", list(ENV_IDS))

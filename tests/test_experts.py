@@ -7,6 +7,7 @@ fast on a busy 2-core machine; they test the machinery, not the expert's quality
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import shutil
 from pathlib import Path
@@ -14,20 +15,21 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from cdpc import config
 from cdpc.experts import (
     ExpertReport,
-    SACSettings,
     evaluate_returns,
     expert_policy,
     load_expert,
     train_expert,
 )
+from conftest import section
 
 ENV = "cdpc/Reacher-3joints-v0"  # 50-step episodes, fast
-TINY = SACSettings(batch_size=32, net_arch=(32, 32), buffer_size=2_000, learning_starts=100)
+TINY = section("experts.sac", batch_size=32, net_arch=[32, 32], buffer_size=2_000, learning_starts=100)
 
 
-def train(out_dir: Path, total_steps: int, *, sac: SACSettings = TINY, seed: int = 0, **kw) -> ExpertReport:
+def train(out_dir: Path, total_steps: int, *, sac: config.SACParams = TINY, seed: int = 0, **kw) -> ExpertReport:
     options = dict(eval_every=100, eval_episodes=2, checkpoint_every=100, progress=False)
     options.update(kw)
     return train_expert(ENV, total_steps, out_dir, sac=sac, seed=seed, **options)
@@ -38,15 +40,11 @@ def read_curve(out_dir: Path) -> list[dict[str, float]]:
         return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
 
 
-def test_settings_round_trip_and_paper_defaults():
-    settings = SACSettings()
-    assert (settings.batch_size, settings.learning_rate, settings.net_arch) == (128, 3e-4, (256, 256))
-    restored = SACSettings.from_dict(json.loads(json.dumps(settings.to_dict())))
-    assert restored == settings
-    with pytest.raises(ValueError, match="unknown SACSettings keys"):
-        SACSettings.from_dict({"batch": 3})
-    with pytest.raises(ValueError, match="batch_size"):
-        SACSettings(batch_size=0)
+def test_params_hold_the_papers_settings():
+    settings = section("experts.sac")
+    assert (settings.batch_size, settings.learning_rate, settings.net_arch) == (128, 3e-4, [256, 256])
+    with pytest.raises(config.ParamsError, match="experts.sac.batch_size = 0"):
+        config.validate_section("experts", {"sac": {**dataclasses.asdict(settings), "batch_size": 0}}, partial=True)
 
 
 @pytest.fixture(scope="module")
@@ -68,7 +66,7 @@ def test_files_curve_and_report(fresh_run):
     ckpt = only_checkpoint(out_dir)
     state = json.loads((ckpt / "state.json").read_text())
     assert state["steps"] == 200 and state["identity"]["env_id"] == ENV and state["identity"]["seed"] == 0
-    assert SACSettings.from_dict(state["identity"]["sac"]) == TINY
+    assert state["identity"]["sac"] == dataclasses.asdict(TINY)
     assert sorted(p.name for p in ckpt.iterdir() if p.is_file()) == [
         "model_200.zip", "model_200.zip.sha256", "replay_buffer_200.pkl", "replay_buffer_200.pkl.sha256",
         "state.json"]  # older checkpoints cleaned up
@@ -248,13 +246,13 @@ def test_checkpoint_keeps_only_filled_buffer_rows(tmp_path):
     from stable_baselines3 import SAC
 
     from cdpc.envs import make_env
-    from cdpc.experts import _load_checkpoint
+    from cdpc.sb3_resume import load_sac_checkpoint
 
     train(tmp_path, 100)
     ckpt = only_checkpoint(tmp_path)
     assert (ckpt / "replay_buffer_100.pkl").stat().st_size < 100_000  # 100 rows, not 2000
     state = json.loads((ckpt / "state.json").read_text())
-    model = _load_checkpoint(ckpt, state, make_env(ENV), "cpu")
+    model = load_sac_checkpoint(ckpt, "state.json", state, make_env(ENV), "cpu", "hint")
     buffer = model.replay_buffer
     assert isinstance(model, SAC) and buffer.pos == 100 and not buffer.full
     assert buffer.observations.shape[0] == buffer.actions.shape[0] == TINY.buffer_size

@@ -31,7 +31,7 @@ DATA_STAGES = (("data_source", "Reacher-obsreward-v0"), ("data_target", "Reacher
 # decoder's notebook and code, one loss weight 0), and evaluate and cat_tr, which measure
 # with the env's reward and read D_tar only for held-out preferences.
 REWARD_FREE_STAGES = (("models", f"{TASK}/0"), ("decoder", f"{TASK}/0/cdpc"), ("baselines", f"{TASK}/0"),
-                      ("dcc", f"{TASK}/0"), ("cmd", f"{TASK}/0"), ("naive", f"{TASK}/0"))
+                      ("dcc", f"{TASK}/0"), ("cmd", f"{TASK}/0"), ("naive_cdpc", f"{TASK}/0"))
 
 
 def _stand_in_experts(project: Path) -> None:

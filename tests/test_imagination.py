@@ -1,8 +1,9 @@
-"""Imagination equals the reference composition of cdpc.mpc and cdpc.models, only faster.
+"""Imagination equals the slow composition of the models' modules, only faster.
 
-The reference: actions clamp(bc(s_t) + noise_t) rolled by dynamics.predict(member="spread"),
-scored by cdpc.mpc.cross_domain_score with the decoder module and the source reward. Random
-models with non-trivial normalisers, so that the folding of every normaliser is exercised.
+The reference (kept here, not in the library): actions clamp(bc(s_t) + noise_t) rolled by
+dynamics.predict(member="spread"), decoded by the decoder module, scored by the source reward
+with zero source actions and summed by hand. Random models with non-trivial normalisers, so
+that the folding of every normaliser into the inference forms is exercised.
 """
 
 from __future__ import annotations
@@ -58,8 +59,15 @@ def reference(models, sizes, state, noise):
             actions.append(torch.clamp(bc(states[-1]) + noise[:, t], LOW, HIGH))
             states.append(dynamics.predict(states[-1], actions[-1], member="spread"))
         actions, states = torch.stack(actions, 1), torch.stack(states, 1)
-    scores = mpc.cross_domain_score(state, rollout, decoder, reward, a_src, gamma=GAMMA)(actions)
-    return actions, states, scores
+    return actions, states, reference_score(state, actions, rollout, decoder, reward, a_src)
+
+
+def reference_score(state, actions, rollout, decode, reward, a_src, gamma=GAMMA):
+    """Σ_t γ^t r_src(x_t, 0, x_{t+1}) of the decoded rollout, step by step."""
+    with torch.no_grad():
+        source = decode(rollout(state, actions))
+        zero = torch.zeros(actions.shape[0], a_src)
+        return sum(gamma ** t * reward(source[:, t], zero, source[:, t + 1]) for t in range(actions.shape[1]))
 
 
 def make_imagination(models, sizes):
@@ -93,7 +101,7 @@ def test_closed_loop_and_score_equal_the_reference(name, m):
     close(imagination.nominal(state), reference(models, sizes, state, torch.zeros(1, H, a))[0][0])
 
 
-def test_open_loop_scores_arbitrary_sequences_like_cross_domain_score():
+def test_open_loop_scores_arbitrary_sequences_like_the_reference():
     models, sizes = make_models("reacher3")
     bc, dynamics, decoder = models
     d, a, a_src, reward = sizes
@@ -106,12 +114,12 @@ def test_open_loop_scores_arbitrary_sequences_like_cross_domain_score():
             states.append(dynamics.predict(states[-1], actions[:, t], member="spread"))
         return torch.stack(states, 1)
 
-    expected = mpc.cross_domain_score(state, rollout, decoder, reward, a_src, gamma=GAMMA)(actions)
+    expected = reference_score(state, actions, rollout, decoder, reward, a_src)
     close(make_imagination(models, sizes).score(state, actions), expected)
 
 
-def test_a_per_step_state_map_is_scored_like_cross_domain_score():
-    """The baselines' MLP state maps take the generic path: the same numbers as the reference."""
+def test_a_per_step_state_map_is_scored_like_the_reference():
+    """The baselines' MLP state maps run as modules (their inference form): the reference's numbers."""
     (bc, dynamics, _), sizes = make_models("reacher3")
     d, a, a_src, reward = sizes
     g = torch.Generator().manual_seed(5)
@@ -141,7 +149,7 @@ def test_per_dimension_bounds():
     bc, dynamics, decoder = models
     d, a, a_src, reward = sizes
     low, high = torch.tensor([-0.1, -0.2, -0.3]), torch.tensor([0.1, 0.2, 0.3])
-    imagination = Imagination(bc, dynamics, decoder, reward, a_src, H, action_low=low, action_high=high)
+    imagination = Imagination(bc, dynamics, decoder, reward, a_src, H, 1.0, low, high)
     actions, _, _ = imagination.closed_loop(torch.randn(d), 5.0 * torch.randn(9, H, a))
     assert (actions >= low).all() and (actions <= high).all()
 
@@ -183,28 +191,34 @@ def test_constructor_checks():
     models, sizes = make_models("reacher3")
     bc, dynamics, decoder = models
     with pytest.raises(ValueError, match="horizon"):
-        Imagination(bc, dynamics, decoder, reacher_reward, 2, 0)
+        Imagination(bc, dynamics, decoder, reacher_reward, 2, 0, 1.0, LOW, HIGH)
+    with pytest.raises(ValueError, match="gamma"):
+        Imagination(bc, dynamics, decoder, reacher_reward, 2, H, 0.0, LOW, HIGH)
     with pytest.raises(ValueError, match="action_low must be <= action_high"):
-        Imagination(bc, dynamics, decoder, reacher_reward, 2, H, action_low=1.0, action_high=-1.0)
+        Imagination(bc, dynamics, decoder, reacher_reward, 2, H, 1.0, 1.0, -1.0)
     with pytest.raises(ValueError, match="scalars or of length 3"):
-        Imagination(bc, dynamics, decoder, reacher_reward, 2, H, action_low=[-1.0, -1.0])
+        Imagination(bc, dynamics, decoder, reacher_reward, 2, H, 1.0, [-1.0, -1.0], HIGH)
     other_decoder = StateDecoder(12, 10).eval()
     with pytest.raises(ValueError, match="decoder reads target states of 12"):
-        Imagination(bc, dynamics, other_decoder, reacher_reward, 2, H)
+        Imagination(bc, dynamics, other_decoder, reacher_reward, 2, H, 1.0, LOW, HIGH)
 
 
 def test_drives_the_planners():
-    """As RandomShooting's candidates and as CEM's ScoreFn: plans inside the bounds."""
+    """As RandomShooting's proposal and as CEM's ScoreFn: plans inside the bounds."""
     models, sizes = make_models("reacher3")
     d, a = sizes[:2]
     imagination, state = make_imagination(models, sizes), torch.randn(d)
-    noise = torch.zeros(17, H, a)
-    noise[:, 0] = 0.1 * torch.randn(17, a)
-    actions, _, scores = imagination.closed_loop(state, noise)
-    shooting = mpc.RandomShooting(H, 17, LOW, HIGH)
-    first = shooting.plan(None, lambda candidates: imagination.score(state, candidates), sample_sequences=lambda n: actions)
-    assert torch.equal(first, actions[scores.argmax(), 0])
-    cem = mpc.CEM(H, 16, elites=4, iterations=2, action_low=LOW, action_high=HIGH)
+    low, high = torch.full((a,), LOW), torch.full((a,), HIGH)
+    shooting = mpc.RandomShooting(H, 17, low, high, noise_std=0.1, noise_on="first", seed=0)
+    proposed = {}
+
+    def propose(noise):
+        proposed["actions"], _, proposed["scores"] = imagination.closed_loop(state, noise)
+        return proposed["actions"]
+
+    first = shooting.plan(None, lambda candidates: imagination.score(state, candidates), propose)
+    assert torch.equal(first, proposed["actions"][proposed["scores"].argmax(), 0])
+    cem = mpc.CEM(H, 16, LOW, HIGH, elites=4, iterations=2, init_std=0.3, seed=0)
     first = cem.plan(imagination.nominal(state), lambda candidates: imagination.score(state, candidates))
     assert first.shape == (a,) and (first >= LOW).all() and (first <= HIGH).all()
 
@@ -222,8 +236,9 @@ def test_cuda_equals_cpu():
 
 def test_subnormal_weights_are_flushed_to_zero():
     """Trained dynamics hold subnormal weights (weight decay on dead units), ~10x slower on x86."""
-    from cdpc.imagination import _flush_subnormal
+    from cdpc.models.normalizer import inference_copy
 
     tiny = torch.finfo(torch.float32).tiny
     weights = torch.tensor([tiny / 4, -tiny / 8, tiny, -0.5, 0.0, 3.0])
-    assert _flush_subnormal(weights).tolist() == [0.0, 0.0, tiny, -0.5, 0.0, 3.0]
+    assert inference_copy(weights, torch.device("cpu")).tolist() == [0.0, 0.0, tiny, -0.5, 0.0, 3.0]
+    assert inference_copy(weights, torch.device("cpu"), flush_subnormal=False).tolist() == weights.tolist()

@@ -10,27 +10,7 @@ import torch
 
 from cdpc import losses
 from cdpc.envs.simulate import simulate
-from cdpc.envs.source_rewards import reacher_reward
 from cdpc.envs import make_env
-
-
-def test_discounted_return_by_hand():
-    rewards = torch.tensor([[1.0, 2.0, 3.0]])
-    assert losses.discounted_return(rewards, 0.5).item() == pytest.approx(1 + 2 * 0.5 + 3 * 0.25)
-    assert losses.discounted_return(rewards, 1.0).item() == pytest.approx(6.0)
-    with pytest.raises(ValueError, match="gamma"):
-        losses.discounted_return(rewards, 1.5)
-
-
-def test_source_return_uses_the_source_reward_of_each_step():
-    states = torch.zeros(2, 4, 10, dtype=torch.float64)
-    states[..., 8] = 0.3  # fingertip - target x: distance 0.3 at every step
-    actions = torch.full((2, 3, 2), 0.5, dtype=torch.float64)
-    ret = losses.source_return(states, actions, reacher_reward, gamma=0.9)
-    per_step = -0.3 - 2 * 0.25
-    assert ret.tolist() == pytest.approx([per_step * (1 + 0.9 + 0.81)] * 2)
-    with pytest.raises(ValueError, match="one step more"):
-        losses.source_return(states[:, :3], actions, reacher_reward, gamma=0.9)
 
 
 def test_preference_loss_is_equation_2_for_strict_labels():
@@ -97,10 +77,9 @@ def test_reconstruction_loss_by_hand():
 
 def test_total_loss_and_the_ablation_without_preferences():
     pref, dcc, rec = torch.tensor(1.0), torch.tensor(2.0), torch.tensor(3.0)
-    assert losses.total_loss(pref, dcc, rec).item() == pytest.approx(1 + 0.1 * 2 + 0.3 * 3)
-    assert losses.total_loss(pref, dcc, rec, use_preferences=False).item() == pytest.approx(0.1 * 2 + 0.3 * 3)
-    with pytest.raises(ValueError, match="beta"):
-        losses.total_loss(pref, dcc, rec, beta_dcc=-1)
+    betas = {"beta_dcc": 0.1, "beta_rec": 0.3}
+    assert losses.total_loss(pref, dcc, rec, **betas, use_preferences=True).item() == pytest.approx(1 + 0.1 * 2 + 0.3 * 3)
+    assert losses.total_loss(pref, dcc, rec, **betas, use_preferences=False).item() == pytest.approx(0.1 * 2 + 0.3 * 3)
 
 
 def test_dcc_simulator_drops_rows_the_simulator_could_not_step():

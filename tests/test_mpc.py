@@ -1,13 +1,25 @@
-"""Planners on toy scores: best sequence found, bounds, determinism, one score call per iteration."""
+"""Planners on toy scores: best sequence found, bounds, determinism, one score call per iteration;
+the agent: closed-loop candidates from the planner's own noise, plans reproducible for a seed."""
 
 from __future__ import annotations
+
+import dataclasses
 
 import pytest
 import torch
 
-from cdpc import mpc
+from cdpc import config, mpc
 
 H, A = 6, 2
+BOX = (-1.0, 1.0)
+
+
+def rs(samples, low=-1.0, high=1.0, *, noise_std=0.5, noise_on="all", seed=0):
+    return mpc.RandomShooting(H, samples, low, high, noise_std=noise_std, noise_on=noise_on, seed=seed)
+
+
+def cem(samples, elites, iterations, low=-1.0, high=1.0, *, init_std=0.5, seed=0, **kwargs):
+    return mpc.CEM(H, samples, low, high, elites=elites, iterations=iterations, init_std=init_std, seed=seed, **kwargs)
 
 
 def quadratic_score(target: torch.Tensor):
@@ -29,14 +41,14 @@ def target():
 
 def planners(samples=64, iterations=4, seed=0):
     return {
-        "rs": mpc.RandomShooting(H, samples * iterations, -1.0, 1.0, noise_std=0.5, noise_on="all", seed=seed),
-        "cem": mpc.CEM(H, samples, elites=8, iterations=iterations, alpha=0.1, init_std=0.5, seed=seed),
-        "mppi": mpc.MPPI(H, samples, temperature=0.05, noise_std=0.3, iterations=iterations, seed=seed),
+        "rs": rs(samples * iterations, seed=seed),
+        "cem": cem(samples, 8, iterations, alpha=0.1, seed=seed),
+        "mppi": mpc.MPPI(H, samples, *BOX, temperature=0.05, noise_std=0.3, iterations=iterations, seed=seed),
     }
 
 
 def test_random_shooting_returns_first_action_of_argmax_candidate(target):
-    planner = mpc.RandomShooting(H, 100, -1.0, 1.0, noise_std=0.3, noise_on="all", seed=1)
+    planner = rs(100, noise_std=0.3, seed=1)
     score = quadratic_score(target)
     action = planner.plan(torch.zeros(H, A), score)
     best = planner.last_candidates[score(planner.last_candidates).argmax()]
@@ -45,7 +57,7 @@ def test_random_shooting_returns_first_action_of_argmax_candidate(target):
 
 
 def test_noise_on_first_perturbs_only_the_first_action():
-    planner = mpc.RandomShooting(H, 20, -1.0, 1.0, noise_std=0.01, noise_on="first")
+    planner = rs(20, noise_std=0.01, noise_on="first")
     nominal = torch.full((H, A), 0.2)
     planner.plan(nominal, quadratic_score(torch.zeros(H, A)))
     candidates = planner.last_candidates
@@ -53,12 +65,34 @@ def test_noise_on_first_perturbs_only_the_first_action():
     assert (candidates[:, 0] != nominal[0]).any()
 
 
-def test_random_shooting_with_caller_sampled_sequences(target):
+def test_random_shooting_with_proposed_candidates(target):
+    """propose turns the planner's noise into candidates; the best is chosen by the score."""
     pool = torch.rand(30, H, A) * 2 - 1
     pool[17] = target
-    planner = mpc.RandomShooting(H, 30)
-    action = planner.plan(None, quadratic_score(target), sample_sequences=lambda n: pool[:n])
+    planner = rs(30, [-1.0, -1.0], [1.0, 1.0], noise_std=0.2, noise_on="first", seed=3)
+    received = []
+    action = planner.plan(None, quadratic_score(target), propose=lambda noise: received.append(noise) or pool)
     assert torch.equal(action, target[0])
+    (noise,) = received
+    assert noise.shape == (30, H, A) and noise[:, 0].std() > 0.1 and not noise[:, 1:].any()
+    # the noise is the planner's own: its seed fixes it
+    again = []
+    rs(30, [-1.0, -1.0], [1.0, 1.0], noise_std=0.2, noise_on="first", seed=3).plan(
+        None, quadratic_score(target), propose=lambda noise: again.append(noise) or pool)
+    assert torch.equal(again[0], noise)
+
+
+def test_a_nominal_function_is_called_only_by_planners_that_search_around_it(target):
+    calls = []
+
+    def nominal():
+        calls.append(1)
+        return torch.zeros(H, A)
+
+    rs(8, [-1.0, -1.0], [1.0, 1.0]).plan(nominal, quadratic_score(target), propose=lambda noise: noise)
+    assert calls == []
+    cem(8, 2, 1).plan(nominal, quadratic_score(target), propose=lambda noise: noise)
+    assert calls == [1]
 
 
 @pytest.mark.parametrize("name", ["rs", "cem", "mppi"])
@@ -104,9 +138,9 @@ def test_score_called_once_per_iteration_with_the_whole_batch(name, target):
 def test_bounds_are_respected(name):
     low, high = torch.tensor([-0.2, 0.0]), torch.tensor([0.1, 0.5])
     kinds = {
-        "rs": mpc.RandomShooting(H, 64, low, high, noise_std=2.0, noise_on="all"),
-        "cem": mpc.CEM(H, 64, 8, 3, init_std=2.0, action_low=low, action_high=high),
-        "mppi": mpc.MPPI(H, 64, noise_std=2.0, iterations=3, action_low=low, action_high=high),
+        "rs": rs(64, low, high, noise_std=2.0),
+        "cem": cem(64, 8, 3, low, high, init_std=2.0),
+        "mppi": mpc.MPPI(H, 64, low, high, temperature=1.0, noise_std=2.0, iterations=3, seed=0),
     }
     planner = kinds[name]
     seen = []
@@ -133,7 +167,7 @@ def test_deterministic_for_a_seed_and_different_across_seeds(name, target):
 
 
 def test_warm_start_shifts_the_previous_plan(target):
-    planner = mpc.CEM(H, 4, 1, 1, init_std=1e-6)
+    planner = cem(4, 1, 1, init_std=1e-6)
     nominal = torch.zeros(H, A)
     planner.plan(nominal, quadratic_score(target))
     first = planner.last_plan.clone()
@@ -141,13 +175,13 @@ def test_warm_start_shifts_the_previous_plan(target):
     planner.reset()
     assert planner.last_plan is None and torch.equal(planner._warm_start(nominal), nominal)
     # random shooting searches around the fresh nominal each step, as in the paper
-    rs = mpc.RandomShooting(H, 4)
-    rs.plan(nominal, quadratic_score(target))
-    assert torch.equal(rs._warm_start(nominal + 0.1), nominal + 0.1)
+    shooting = rs(4)
+    shooting.plan(nominal, quadratic_score(target))
+    assert torch.equal(shooting._warm_start(nominal + 0.1), nominal + 0.1)
 
 
 def test_wrong_shapes_raise_value_errors(target):
-    planner = mpc.CEM(H, 8, 2, 1, action_low=[-1.0, -1.0], action_high=[1.0, 1.0])
+    planner = cem(8, 2, 1, [-1.0, -1.0], [1.0, 1.0])
     score = quadratic_score(target)
     with pytest.raises(ValueError, match="horizon"):
         planner.plan(torch.zeros(H + 1, A), score)
@@ -157,16 +191,20 @@ def test_wrong_shapes_raise_value_errors(target):
         planner.plan(torch.zeros(H, A + 1), score)
     with pytest.raises(ValueError, match="score_fn must return"):
         planner.plan(torch.zeros(H, A), lambda actions: actions.sum(-1))
-    with pytest.raises(ValueError, match="sample_sequences"):
-        mpc.RandomShooting(H, 8).plan(None, score, sample_sequences=lambda n: torch.zeros(n, H + 1, A))
+    with pytest.raises(ValueError, match="propose must return"):
+        rs(8, [-1.0, -1.0], [1.0, 1.0]).plan(None, score, propose=lambda noise: torch.zeros(8, H + 1, A))
+    with pytest.raises(ValueError, match="per-dimension action bounds"):
+        rs(8).plan(None, score, propose=lambda noise: noise)
+    with pytest.raises(ValueError, match="nominal sequence or propose"):
+        rs(8).plan(None, score)
     with pytest.raises(ValueError, match="elites"):
-        mpc.CEM(H, 4, elites=5)
+        cem(4, 5, 1)
     with pytest.raises(ValueError, match="noise_on"):
-        mpc.RandomShooting(H, 4, noise_on="last")
+        rs(4, noise_on="last")
 
 
 def test_nan_scores_never_win(target):
-    planner = mpc.RandomShooting(H, 10, noise_std=0.5, noise_on="all")
+    planner = rs(10)
 
     def score(actions):
         values = -(actions - target).square().sum((-2, -1))
@@ -177,94 +215,19 @@ def test_nan_scores_never_win(target):
     assert torch.equal(planner.last_plan, planner.last_candidates[9])
 
 
-def test_closed_loop_proposal_feeds_perturbed_states_to_the_policy():
-    # 1-d integrator, policy a = -s: the noise on the first action changes every later action
-    proposal = mpc.closed_loop_proposal(
-        torch.tensor([1.0]), policy=lambda s: -s, step=lambda s, a: s + a, horizon=3, noise_std=0.1,
-        generator=torch.Generator().manual_seed(0))
-    sequences = proposal(5)
-    assert sequences.shape == (5, 3, 1)
-    first = sequences[:, 0, 0]
-    assert torch.allclose(sequences[:, 1, 0], -(1.0 + first))  # a1 = -s1 = -(s0 + a0)
-    assert first.std() > 0
-
-
-def test_cross_domain_score_is_the_source_return_of_the_decoded_rollout():
-    d_tar, d_src, a_src = 3, 2, 4
-
-    def rollout(state, actions):  # s_{t+1} = s_t + pad(a_t)
-        steps = torch.nn.functional.pad(actions, (0, d_tar - actions.shape[-1]))
-        return torch.cat([state.expand(actions.shape[0], 1, -1), state + steps.cumsum(1)], dim=1)
-
-    def decode(traj):
-        return traj[..., :d_src] * 2.0
-
-    received = {}
-
-    def source_reward(states, actions, next_states):
-        received["actions"] = actions
-        return next_states.sum(-1) - actions.square().sum(-1)
-
-    state = torch.tensor([0.5, -0.5, 0.0])
-    actions = torch.rand(7, 4, 2)
-    gamma = 0.9
-    score = mpc.cross_domain_score(state, rollout, decode, source_reward, a_src, gamma)(actions)
-
-    source = decode(rollout(state, actions))
-    expected = sum(gamma ** t * source[:, t + 1].sum(-1) for t in range(4))
-    assert torch.allclose(score, expected)
-    assert received["actions"].shape == (7, 4, a_src) and not received["actions"].any()
-    with pytest.raises(ValueError, match="rollout must return"):
-        mpc.cross_domain_score(state, lambda s, a: a, decode, source_reward, a_src)(actions)
-
-
-def test_cross_domain_score_drives_a_planner_with_a_real_source_reward():
-    from cdpc.envs.source_rewards import reacher_reward
-
-    # target = source (identity decoder): fingertip-target vector moves with the actions
-    def rollout(state, actions):
-        delta = torch.zeros(*actions.shape[:2], 10)
-        delta[..., 8:10] = actions * 0.1
-        return torch.cat([state.expand(actions.shape[0], 1, -1), state + delta.cumsum(1)], dim=1)
-
-    state = torch.zeros(10)
-    state[8:10] = torch.tensor([0.3, -0.2])
-    score = mpc.cross_domain_score(state, rollout, lambda x: x, reacher_reward, source_action_dim=2)
-    action = mpc.CEM(5, 64, 8, 4, init_std=0.5).plan(torch.zeros(5, 2), score)
-    # reducing |fingertip - target| means moving against the offset
-    assert action[0] < 0 and action[1] > 0
-
-
-def test_closed_loop_proposal_rollout_reuses_the_sampled_states():
-    calls = []
-
-    def step(s, a):
-        calls.append(s.shape[0])
-        return s + a
-
-    state = torch.tensor([1.0])
-    proposal = mpc.closed_loop_proposal(state, lambda s: -0.5 * s, step, horizon=3, noise_std=0.1,
-                                        generator=torch.Generator().manual_seed(0))
-    actions = proposal(4)
-    sampled_steps = len(calls)
-    states = proposal.rollout(state, actions.clone())  # same actions: cached, no model call
-    assert len(calls) == sampled_steps and states.shape == (4, 4, 1)
-    assert torch.allclose(states[:, 1:, 0], 1.0 + actions[..., 0].cumsum(1))
-    other = proposal.rollout(state, actions + 1.0)  # different actions: rolled again
-    assert len(calls) == sampled_steps + 3
-    assert torch.allclose(other[:, 1:, 0], 1.0 + (actions[..., 0] + 1.0).cumsum(1))
-
-
 def _agent(planner_name: str, seed: int = 0):
     from cdpc.envs.source_rewards import reacher_reward
     from cdpc.models import BCPolicy, EnsembleDynamics, StateDecoder
 
     torch.manual_seed(0)
     low, high = -torch.ones(3), torch.ones(3)
-    planner = mpc.make_planner(planner_name, horizon=5, samples=16, action_low=low, action_high=high, seed=seed,
-                               iterations=2, elites=4)
+    planner = mpc.make_planner(planner_name, SETTINGS, action_low=low, action_high=high, seed=seed)
     return mpc.CrossDomainMPC(planner, BCPolicy(13, 3), EnsembleDynamics(13, 3, members=3, hidden=16, layers=2),
-                              StateDecoder(13, 10, hidden=16), reacher_reward, 2, noise_std=0.3, noise_on="all")
+                              StateDecoder(13, 10, hidden=16), reacher_reward, 2)
+
+
+SETTINGS = config.MPCParams(horizon=5, samples=16, noise_std=0.3, noise_on="all", iterations=2, elites=4,
+                            init_std=0.3, temperature=1.0)
 
 
 @pytest.mark.parametrize("name", mpc.PLANNERS)
@@ -291,7 +254,27 @@ def test_the_paper_agent_executes_the_first_action_of_its_best_candidate():
     assert planner.last_candidates.std(0).min() > 0  # noise on every action: the candidates differ
 
 
-def test_make_planner_names():
+def test_the_agents_candidates_are_its_planners_noise_through_the_imagination():
+    agent = _agent("random_shooting")
+    agent.reset(2)
+    state = torch.linspace(-1, 1, 13)
+    agent.plan(state)
+    planner = agent.planner
+    noise = 0.3 * torch.randn((16, 5, 3), generator=torch.Generator().manual_seed(2))
+    actions, _, scores = agent.imagination.closed_loop(state, noise)
+    assert torch.equal(planner.last_candidates, actions) and torch.equal(planner.last_scores, scores)
+
+
+def test_make_planner_reads_the_mpc_section_whole():
+    """Each planner gets its keys from the section (config.PLANNER_KEYS), none from a code default."""
+    built = {name: mpc.make_planner(name, SETTINGS, action_low=-1.0, action_high=1.0, seed=0) for name in mpc.PLANNERS}
+    assert (built["random_shooting"].samples, built["random_shooting"].noise_std, built["random_shooting"].noise_on) \
+        == (16, 0.3, "all")
+    assert (built["cem"].elites, built["cem"].iterations, built["cem"].init_std) == (4, 2, 0.3)
+    assert (built["mppi"].temperature, built["mppi"].noise_std, built["mppi"].iterations) == (1.0, 0.3, 2)
+    other = dataclasses.replace(SETTINGS, horizon=7, noise_std=0.05, init_std=0.2)
+    assert mpc.make_planner("random_shooting", other, action_low=-1.0, action_high=1.0, seed=0).noise_std == 0.05
+    assert mpc.make_planner("cem", other, action_low=-1.0, action_high=1.0, seed=0).horizon == 7
     assert set(mpc.PLANNERS) == {"random_shooting", "cem", "mppi"}
     with pytest.raises(ValueError, match="planner must be one of"):
-        mpc.make_planner("ilqr", horizon=2, samples=2, action_low=-1, action_high=1, seed=0)
+        mpc.make_planner("ilqr", SETTINGS, action_low=-1, action_high=1, seed=0)

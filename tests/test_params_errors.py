@@ -57,7 +57,11 @@ def _rules(cls: type = None, path: tuple[str, ...] = ()):
     """(path, Rule) of every validated value in params.yaml, nested sections and env mappings included."""
     if cls is None:
         for name, section in config.SECTIONS.items():
-            yield from _rules(section, (name,))
+            if isinstance(section, config.NamedEntries):  # every entry by its name in params.yaml
+                for entry in RAW[name]:
+                    yield from _rules(section.entry, (name, entry))
+            else:
+                yield from _rules(section, (name,))
         return
     for f in dataclasses.fields(cls):
         if "section" in f.metadata:
@@ -115,8 +119,8 @@ def test_no_rule_takes_a_boolean_for_a_number(raw, path):
 @pytest.mark.parametrize("element", [["nested"], {"a": 1}, None, "0.1", 7, math.inf])
 def test_every_list_checks_its_elements(raw, path, element):
     good = list(raw[path[0]][path[1]] if len(path) == 2 else raw[path[0]][path[1]][path[2]])
-    if element == 7 and path[-1] in ("seeds", "net_arch", "values"):
-        return  # a fine element of those lists
+    if element == 7 and (path[-1] in ("seeds", "net_arch", "values") or path[-1].endswith("hidden")):
+        return  # a fine element of those lists (seeds, values, layer widths)
     value = good[:1] + [element]
     assert f"{_id(path)} = {value!r} is not allowed" in _error(_plant(raw, path, value))
 
@@ -157,18 +161,19 @@ def test_heldout_fraction_of_one_is_refused(raw, value):
 @pytest.mark.parametrize("transitions, n_pairs, n_heldout_pairs", [(10, 28, 1), (10, 29, 1), (10, 1, 2), (40, 50, 6),
                                                                    (1000, 2000, 500), (3, 1, 1)])
 def test_preference_settings_mirror_the_library(raw, fraction, transitions, n_pairs, n_heldout_pairs):
-    """Accepted iff make_preferences labels a D_tar of `transitions` one-step episodes (the most there can be)."""
+    """Accepted iff the section's rules allow it and make_preferences labels a D_tar of `transitions`
+    one-step episodes (the most there can be)."""
     import numpy as np
 
-    from cdpc.data.preferences import PreferenceSettings, make_preferences
+    from cdpc.data.preferences import make_preferences
 
     raw["preferences"].update(heldout_fraction=fraction, n_pairs=n_pairs, n_heldout_pairs=n_heldout_pairs)
     raw["data"]["transitions"] = transitions
-    try:
-        make_preferences(np.arange(transitions, dtype=float), PreferenceSettings(
-            **{k: v for k, v in raw["preferences"].items()}))
+    try:  # the library takes the section as validated: what its rules refuse never reaches it
+        settings = config.validate_section("preferences", raw["preferences"])
+        make_preferences(np.arange(transitions, dtype=float), settings)
         library = True
-    except ValueError:
+    except ValueError:  # ParamsError is one
         library = False
     try:
         config.parse(raw)
@@ -179,24 +184,18 @@ def test_preference_settings_mirror_the_library(raw, fraction, transitions, n_pa
     assert validator == library
 
 
-def test_sac_tau_of_zero_is_refused_as_the_library_does(raw):
-    from cdpc.experts import SACSettings
-
+def test_sac_tau_of_zero_is_refused(raw):
     raw["experts"]["sac"]["tau"] = 0.0
     assert "experts.sac.tau = 0.0" in _error(raw)
-    with pytest.raises(ValueError, match="tau"):
-        SACSettings(**{**raw["experts"]["sac"], "tau": 0.0})
 
 
 def test_cat_minibatch_fits_a_rollout(raw):
-    from cdpc.baselines.cat import CATSettings
-
-    raw["cat"].update(n_steps=64, batch_size=128, checkpoint_every=64, timesteps=128)
-    assert "cat.batch_size = 128" in _error(copy.deepcopy(raw)) and "cat.n_steps = 64" in _error(copy.deepcopy(raw))
-    with pytest.raises(ValueError, match="batch_size"):
-        CATSettings.from_dict(raw["cat"])
-    raw["cat"]["batch_size"] = 1  # SB3's PPO asserts batch_size > 1
-    assert "cat.batch_size = 1" in _error(raw)
+    raw["cat_tr"].update(n_steps=64, batch_size=128, checkpoint_every=64, timesteps=128)
+    assert "cat_tr.batch_size = 128" in _error(copy.deepcopy(raw)) and "cat_tr.n_steps = 64" in _error(copy.deepcopy(raw))
+    with pytest.raises(config.ParamsError, match="cat_tr.batch_size = 128"):  # the notebook's check of its section
+        config.validate_section("cat_tr", raw["cat_tr"])
+    raw["cat_tr"]["batch_size"] = 1  # SB3's PPO asserts batch_size > 1
+    assert "cat_tr.batch_size = 1" in _error(raw)
 
 
 def test_bc_fractions_of_one_percent_would_overwrite_each_other(raw):
@@ -206,9 +205,9 @@ def test_bc_fractions_of_one_percent_would_overwrite_each_other(raw):
 
 def test_naive_source_pairs_beyond_any_source_dataset(raw):
     raw["data"]["source_transitions"] = 10
-    raw["naive"]["source_pairs"] = 46  # 10 episodes at most: 45 pairs
-    assert "naive.source_pairs = 46" in _error(raw)
-    raw["naive"]["source_pairs"] = 45
+    raw["naive_cdpc"]["source_pairs"] = 46  # 10 episodes at most: 45 pairs
+    assert "naive_cdpc.source_pairs = 46" in _error(raw)
+    raw["naive_cdpc"]["source_pairs"] = 45
     config.parse(raw)
 
 
@@ -359,3 +358,17 @@ def test_profile_cut_to_tasks_with_a_section_missing(profile_root, capsys):
     (profile_root / "profiles" / "smoke.yaml").write_text("gridworld: {n_inits: 20}\n")
     assert profiles.main(["smoke", "--tasks", "reacher-3joints", "--seeds", "0"]) == 2
     assert "missing section 'study'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("task, seed", [("reacher-3joints", 0), ("reacher-3joints", -1), ("reacher-3joints", 2**32),
+                                        ("reacher-3joints", True), ("reacher-9joints", 0)])
+def test_validate_run_checks_a_notebooks_task_and_seed_as_study_would(task, seed):
+    """config.validate_run, the notebooks' one line, says what validating the study section says."""
+    def outcome(check):
+        try:
+            return check()
+        except Exception as err:  # an unknown task: the pair registry's KeyError
+            return type(err), str(err)
+
+    expected = outcome(lambda: config.validate_section("study", {"tasks": config.task_envs([task]), "seeds": [seed]}))
+    assert outcome(lambda: config.validate_run(task, seed)) == expected

@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cdpc import plots
+from cdpc import methods, plots
 
 
 @pytest.fixture(autouse=True)
@@ -70,7 +70,7 @@ def test_bars_take_labels_and_a_dot_per_seed():
     summary = pd.DataFrame({"method": ["cdpc", "dcc"], "mean": [0.75, 0.5], "low": [0.7, 0.4], "high": [0.8, 0.6]})
     points = pd.DataFrame({"method": ["cdpc"] * 3 + ["dcc"] * 3, "value": [0.7, 0.75, 0.8, 0.4, 0.5, 0.6]})
     fig = plots.plot_method_bars(summary, "accuracy", "accuracy", reference={"chance": 0.5},
-                                 labels=plots.DECODER_LABELS, points=points, note="mean of 3 seeds")
+                                 labels=methods.decoders(), points=points, note="mean of 3 seeds")
     ax = fig.axes[0]
     assert [t.get_text() for t in ax.get_xticklabels()] == ["CDPC", "DCC"]
     dots = [line for line in ax.lines if line.get_marker() == "o"]

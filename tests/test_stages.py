@@ -26,7 +26,7 @@ CORE_STAGES = ("gridworld", "expert_source@Reacher-obsreward-v0", "expert_target
 CDPC_STAGES = ("models@reacher-3joints-0", "decoder@reacher-3joints-0-cdpc", "decoder@reacher-3joints-0-no_pref",
                "evaluate@reacher-3joints-0", "baselines@reacher-3joints-0", "sac_off_tr@reacher-3joints-0",
                "dcc@reacher-3joints-0", "cmd@reacher-3joints-0", "cat_tr@reacher-3joints-0",
-               "naive@reacher-3joints-0", "cdpc_figures@reacher-3joints")
+               "naive_cdpc@reacher-3joints-0", "cdpc_figures@reacher-3joints")
 # the smoke profile's sweeps: their conditions, then their figures
 SWEEP_STAGES = ("sweep_planner_noise@reacher-3joints-0-0.0", "sweep_planner_noise@reacher-3joints-0-0.1",
                 "sweep_planner_init_std@reacher-3joints-0-0.1")

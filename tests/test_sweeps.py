@@ -97,7 +97,9 @@ def test_a_sweep_needs_every_setting_and_no_other(raw):
     assert "missing key sweeps.planner_noise.episodes" in _error(raw)
     raw = config.read_yaml(ROOT / "params.yaml")
     raw["sweeps"]["planner_nois"] = raw["sweeps"].pop("planner_noise")
-    assert "did you mean 'planner_noise'" in _error(raw)
+    with pytest.raises(config.ParamsError, match="sweeps.planner_nois has no stage sweep_planner_nois in dvc.yaml "
+                                                 "\\(did you mean 'planner_noise'\\?\\)"):
+        config.check_sweep_stages(config.parse(raw), config.read_yaml(ROOT / "dvc.yaml"), "params.yaml")
 
 
 def test_the_condition_is_mpc_with_one_key_replaced():
@@ -210,15 +212,20 @@ def test_a_condition_gets_its_value_and_the_rest_of_mpc():
     cell = stage.STAGES["sweep_planner"].parameters(params, "planner_init_std/reacher-3joints/1/0.3")
     assert cell["value"] == 0.3 and cell["key"] == "mpc.init_std" and cell["seed"] == 1
     assert cell["methods"] == ["cem", "mppi"] and cell["mpc"] == config.section_dict(params, "mpc")
-    assert cell["episodes"] == params.sweeps.planner_init_std.episodes
+    assert cell["episodes"] == params.sweeps["planner_init_std"].episodes
     figures = stage.STAGES["sweep_figures"].parameters(params, "planner_init_std")
     assert figures["current"] == params.mpc.init_std and figures["values"] == [0.02, 0.05, 0.1, 0.3]
+
+
+def test_a_sweep_name_must_name_stages_and_folders(raw):
+    raw["sweeps"]["Planner-Noise"] = raw["sweeps"].pop("planner_noise")
+    assert "sweeps has the name 'Planner-Noise', which is not allowed" in _error(raw)
 
 
 def test_every_sweep_has_its_dvc_block():
     """DVC's matrix cannot take a sweep's axes from its name: each sweep has a block of its own."""
     stages = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]
-    names = [f.name for f in dataclasses.fields(config.SweepsParams)]
+    names = list(config.sweeps(config.load(ROOT / "params.yaml")))
     assert sorted(n for n in stages if n.startswith("sweep_") and n != "sweep_figures") == \
         sorted(f"sweep_{n}" for n in names)
     for name in names:
@@ -253,7 +260,7 @@ def test_a_sweep_runs_end_to_end_on_validation_episodes(project_copy):
 
     project = project_copy(profile="smoke", overrides={"sweeps": {"planner_noise": {"episodes": 2}}})
     params = config.load(project / "params.yaml")
-    sweep = params.sweeps.planner_noise
+    sweep = params.sweeps["planner_noise"]
     assert sweep.values == [0.0, 0.1] and sweep.seeds == [0]
     run_stages(project, PREREQUISITES)
     for value in sweep.values:

@@ -7,7 +7,7 @@
                adversarial alignment + dynamics cycle consistency, maps trained jointly  `cmd`
                (what DCC and CMD share: `correspondence`; the no-CII check: `permuted`)
   CAT-TR       You et al. 2022: PPO in the target with the TRUE reward, through pi_src and
-               learned state and action encoders (privileged: reward and interaction)  `cat`
+               learned state and action encoders (privileged: reward and interaction)  `cat_tr`
   SAC-Off-TR   offline SAC on D_tar with the TRUE target reward (privileged):
                `train_offline_sac` on the rewards read by `sac_off_tr`        `offline_sac`, `sac_off_tr`
   SAC-Off-RM   offline SAC on D_tar with a reward model fitted to the preferences:
@@ -15,7 +15,7 @@
   BC-top-X%    behaviour cloning of the preference-ranked best X% of D_tar:
                `cdpc.models.train_bc` on `cdpc.data.top_fraction`                `bc_top`
   naive CDPC   App. B / Fig. 12: CDPC's decoder, and an action encoder trained by preference
-               consistency against the SAC-Off-RM reward model; pi_src acts through both  `naive`
+               consistency against the SAC-Off-RM reward model; pi_src acts through both  `naive_cdpc`
 
 Offline SAC here is plain SAC on a fixed buffer, with no conservatism (see offline_sac).
 Each module is imported by its stage's notebook; only the reward-free offline pieces are

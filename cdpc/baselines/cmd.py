@@ -17,7 +17,7 @@ distinguishing points against DCC, as implemented here:
   a_tar = H(π_src(G(s_tar))) (`correspondence.MappedSourcePolicy`).
 
 The forward model F_src is trained on source data and frozen (`fit_source_model`), as DCC's.
-Defaults follow DCC's where the paper gives none (batch 32, lr 1e-4, weights 10 / 100 / 30),
+Params `cmd` follows DCC's settings where the paper gives none (batch 32, lr 1e-4, weights 10 / 100 / 30),
 so that the two baselines differ by method, not by tuning; `steps` = DCC's total (42,000).
 
 Reward firewall: the target data is read through `TargetDataset` only; no target reward,
@@ -26,34 +26,27 @@ preference or behaviour label is used.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import torch
 
 from cdpc.baselines import correspondence as corr
 from cdpc.baselines.correspondence import CorrespondenceResult, checkpoint_iterations, checkpoint_path  # noqa: F401
+from cdpc.config import CMDParams
 from cdpc.data import SourceDataset, TargetDataset
 
 CMDResult = CorrespondenceResult
 LOG_COLUMNS = ("discriminator", "adversarial", "dynamics", "action_cycle")
 
 
-@dataclass(frozen=True)
-class CMDSettings(corr.CorrespondenceSettings):
-    """CMD's hyperparameters (DCC's where the paper gives none)."""
-
-    steps: int = 42000
-
-    def __post_init__(self):
-        corr.check_settings(self, ("steps",))
-
-
-def train_cmd(target: TargetDataset, source: SourceDataset, source_model, settings: CMDSettings, *, seed: int,
+def train_cmd(target: TargetDataset, source: SourceDataset, source_model, settings: CMDParams, *, seed: int,
               out_dir: str | Path, progress: bool = True, initial_maps: corr.Maps | None = None) -> CMDResult:
-    """Train G, P, H jointly by CMD; checkpoints and the log in `out_dir`; resumes a killed run."""
-    if not isinstance(settings, CMDSettings):
-        raise TypeError(f"settings must be CMDSettings, got {type(settings).__name__}")
+    """Train G, P, H jointly by CMD; checkpoints and the log in `out_dir`; resumes a killed run.
+
+    settings: params `cmd` (source_model_iterations is the caller's, for F_src).
+    """
+    if not isinstance(settings, CMDParams):
+        raise TypeError(f"settings must be the params section cmd (CMDParams), got {type(settings).__name__}")
     parts = corr.training_parts(target, source, source_model, hidden=settings.hidden,
                                 action_hidden=settings.action_hidden, batch_size=settings.batch_size, seed=seed,
                                 initial_maps=initial_maps)

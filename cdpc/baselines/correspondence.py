@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import copy
 import hashlib
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
@@ -390,9 +390,20 @@ def content_hash(dataset) -> str:
     return digest.hexdigest()
 
 
+# The keys of params `dcc` / `cmd` a training state is matched by, in the order its run id holds
+# them: the shared ones, then the method's schedule. F_src's steps are not among them (it is
+# trained before, and handed in).
+SHARED_KEYS = ("batch_size", "lr", "adversarial_weight", "dynamics_weight", "action_cycle_weight", "checkpoint_every",
+               "hidden", "action_hidden", "discriminator_hidden")
+SCHEDULE_KEYS = {"dcc": ("rounds", "steps_per_round"), "cmd": ("steps",)}
+
+
 def run_id(settings, seed: int, target: TargetDataset, source: SourceDataset, method: str,
            initial_maps: Maps | None = None) -> dict:
-    """What must match for a training state to be resumed: method, settings, seed, the data, the start."""
+    """What must match for a training state to be resumed: method, settings, seed, the data, the start.
+
+    settings: params `dcc` (DCCParams) or `cmd` (CMDParams), as `method` says.
+    """
     start = None
     if initial_maps is not None:
         digest = hashlib.sha256()
@@ -400,42 +411,9 @@ def run_id(settings, seed: int, target: TargetDataset, source: SourceDataset, me
             for tensor in module.state_dict().values():
                 digest.update(tensor.detach().cpu().numpy().tobytes())
         start = digest.hexdigest()
-    return {"method": method, "settings": asdict(settings), "seed": seed,
+    keys = (*SHARED_KEYS, *SCHEDULE_KEYS[method])
+    return {"method": method, "settings": {key: getattr(settings, key) for key in keys}, "seed": seed,
             "target": content_hash(target), "source": content_hash(source), "initial_maps": start}
-
-
-@dataclass(frozen=True)
-class CorrespondenceSettings:
-    """What DCC's and CMD's settings share (defaults: DCC's authors'); each adds its schedule."""
-
-    batch_size: int = 32
-    lr: float = 1e-4
-    adversarial_weight: float = 10.0
-    dynamics_weight: float = 100.0
-    action_cycle_weight: float = 30.0
-    checkpoint_every: int = 1000
-    hidden: tuple[int, ...] = (64, 256)
-    action_hidden: tuple[int, ...] = (64, 256)
-    discriminator_hidden: tuple[int, ...] = (64, 64)
-
-
-def check_settings(settings: CorrespondenceSettings, schedule: tuple[str, ...]) -> None:
-    """One-line errors naming the field; `schedule`: the method's own positive step counts."""
-    positive_ints = (*schedule, "batch_size", "checkpoint_every")
-    non_negative = ("adversarial_weight", "dynamics_weight", "action_cycle_weight")
-    for name in positive_ints:
-        value = getattr(settings, name)
-        if not isinstance(value, int) or isinstance(value, bool) or value < 1:
-            raise ValueError(f"{name} must be a positive integer, got {value!r}")
-    for name in non_negative:
-        if not getattr(settings, name) >= 0:
-            raise ValueError(f"{name} must be >= 0, got {getattr(settings, name)!r}")
-    if not settings.lr > 0:
-        raise ValueError(f"lr must be > 0, got {settings.lr!r}")
-    for name in ("hidden", "action_hidden", "discriminator_hidden"):
-        widths = getattr(settings, name)
-        if not isinstance(widths, tuple) or not widths or not all(isinstance(w, int) and w > 0 for w in widths):
-            raise ValueError(f"{name} must be a non-empty tuple of positive integers, got {widths!r}")
 
 
 def adam(parameters, lr: float) -> torch.optim.Adam:

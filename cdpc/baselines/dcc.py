@@ -13,7 +13,7 @@ G: s_tar → s_src (MLP 64→256), action maps P: a_tar → a_src and H: a_src �
    dynamics_weight · |F_src(G(s), P(a)) − G(s′)| + action_cycle_weight ·
    (|P(H(a_src)) − a_src| + |H(P(a_tar)) − a_tar|).
 
-Defaults are the authors' (batch 32, lr 1e-4, weights 10 / 100 / 30, 3 rounds of 7,000 steps).
+Params `dcc` holds the authors' settings (batch 32, lr 1e-4, weights 10 / 100 / 30, 3 rounds of 7,000 steps).
 Adam with β1 = 0.5 (their GAN code's). One deviation, said here: the dynamics L1 is measured
 per source coordinate in units of that coordinate's spread in the source data (see
 `correspondence`), so that no coordinate's units dominate. No state reconstruction map
@@ -25,13 +25,13 @@ reward, no preference, no behaviour label is read.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import torch
 
 from cdpc.baselines import correspondence as corr
 from cdpc.baselines.correspondence import CorrespondenceResult, checkpoint_iterations, checkpoint_path  # noqa: F401
+from cdpc.config import DCCParams
 from cdpc.data import SourceDataset, TargetDataset
 
 DCCResult = CorrespondenceResult
@@ -39,29 +39,20 @@ LOG_COLUMNS = ("phase", "discriminator", "adversarial", "dynamics", "action_cycl
 STATE_PHASE, ACTION_PHASE = 0, 1
 
 
-@dataclass(frozen=True)
-class DCCSettings(corr.CorrespondenceSettings):
-    """DCC's hyperparameters (defaults: the authors'). Total steps: 2 · rounds · steps_per_round."""
-
-    rounds: int = 3
-    steps_per_round: int = 7000
-
-    def __post_init__(self):
-        corr.check_settings(self, ("rounds", "steps_per_round"))
-
-    @property
-    def total_steps(self) -> int:
-        return 2 * self.rounds * self.steps_per_round
+def total_steps(settings: DCCParams) -> int:
+    """DCC's steps in all: 2 phases · rounds · steps_per_round."""
+    return 2 * settings.rounds * settings.steps_per_round
 
 
-def train_dcc(target: TargetDataset, source: SourceDataset, source_model, settings: DCCSettings, *, seed: int,
+def train_dcc(target: TargetDataset, source: SourceDataset, source_model, settings: DCCParams, *, seed: int,
               out_dir: str | Path, progress: bool = True, initial_maps: corr.Maps | None = None) -> DCCResult:
     """Train G, P, H by DCC; checkpoints and the log in `out_dir`; resumes a killed run there.
 
+    settings: params `dcc` (source_model_iterations is the caller's, for F_src).
     source_model: the frozen F_src (`fit_source_model`), or any module (s, a) → [M, B, d_src].
     """
-    if not isinstance(settings, DCCSettings):
-        raise TypeError(f"settings must be DCCSettings, got {type(settings).__name__}")
+    if not isinstance(settings, DCCParams):
+        raise TypeError(f"settings must be the params section dcc (DCCParams), got {type(settings).__name__}")
     parts = corr.training_parts(target, source, source_model, hidden=settings.hidden,
                                 action_hidden=settings.action_hidden, batch_size=settings.batch_size, seed=seed,
                                 initial_maps=initial_maps)
@@ -106,6 +97,6 @@ def train_dcc(target: TargetDataset, source: SourceDataset, source_model, settin
     run_id = corr.run_id(settings, seed, target, source, "dcc", initial_maps)
     return corr.run_resumable(out_dir=out_dir, run_id=run_id, maps=maps,
                               modules={**maps.by_name(), "discriminator": discriminator}, optimizers=optimizers,
-                              generator=parts.generator, step=step, total_steps=settings.total_steps,
+                              generator=parts.generator, step=step, total_steps=total_steps(settings),
                               checkpoint_every=settings.checkpoint_every, log_columns=LOG_COLUMNS, desc="dcc",
                               progress=progress)

@@ -34,9 +34,10 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.logger import configure
 from tqdm import tqdm  # plain text bar: readable in logs and in papermill's captured stderr
 
+from cdpc.config import SACParams
 from cdpc.data.arrays import Transitions
 from cdpc.envs import make_env
-from cdpc.experts import SACSettings, _new_model
+from cdpc.experts import _new_model
 
 # Gradient steps per `model.train` call: the progress bar and the learning-rate schedule
 # advance between calls. Large enough that the per-call overhead does not matter.
@@ -96,14 +97,14 @@ def _check_inputs(model: SAC, transitions: Transitions, rewards: np.ndarray) -> 
 
 
 def train_offline_sac(env_id: str, transitions: Transitions, rewards: np.ndarray, *, gradient_steps: int,
-                      sac: SACSettings, seed: int, progress: bool = True, device: str = "auto") -> SAC:
+                      sac: SACParams, seed: int, progress: bool = True, device: str = "auto") -> SAC:
     """SAC trained for `gradient_steps` steps on `transitions` labelled with `rewards` [N].
 
     transitions: e.g. `TargetDataset.transitions` (states, actions, next_states,
     terminations, ...; truncations are not terminal). The env `env_id` is built only for
     its spaces: it is never reset or stepped. From `sac`, the settings of the learner are
     used (batch size, learning rate, networks, gamma, tau); buffer_size becomes N, and
-    learning_starts, train_freq and SACSettings.gradient_steps, which pace online
+    learning_starts, train_freq and SACParams.gradient_steps, which pace online
     collection, do not apply. Deterministic for a seed on CPU ("auto": CUDA if available).
     """
     if isinstance(gradient_steps, bool) or not isinstance(gradient_steps, (int, np.integer)) or gradient_steps < 1:

@@ -214,12 +214,13 @@ class PermutedCheck:
                                                  permuted=False).mean())
 
     def train(self, settings, out_dir: str | Path, initial_maps=None):
-        from cdpc.baselines.cmd import CMDSettings, train_cmd
-        from cdpc.baselines.dcc import DCCSettings, train_dcc
+        from cdpc.baselines.cmd import train_cmd
+        from cdpc.baselines.dcc import train_dcc
+        from cdpc.config import CMDParams, DCCParams
 
-        trainers = {DCCSettings: train_dcc, CMDSettings: train_cmd}
+        trainers = {DCCParams: train_dcc, CMDParams: train_cmd}
         if type(settings) not in trainers:
-            raise TypeError(f"settings must be DCCSettings or CMDSettings, got {type(settings).__name__}")
+            raise TypeError(f"settings must be params dcc or cmd (DCCParams, CMDParams), got {type(settings).__name__}")
         return trainers[type(settings)](self.target, self.source, self.source_model, settings, seed=self.seed,
                                         out_dir=out_dir, progress=self.progress, initial_maps=initial_maps)
 

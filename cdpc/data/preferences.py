@@ -34,77 +34,24 @@ from pathlib import Path
 
 import numpy as np
 
+from cdpc.config import TEACHERS, PreferenceParams  # noqa: F401  (TEACHERS: cdpc.data's)
 from cdpc.io import atomic_path, write_json
 
-TEACHERS = ("deterministic", "bradley_terry")
 LABELS_FORMAT = "cdpc-preferences/1"
-
-
-@dataclass(frozen=True)
-class PreferenceSettings:
-    """How many pairs, which teacher, how much noise; validated on construction.
-
-    n_pairs: training pairs; n_heldout_pairs: held-out pairs (0: none); heldout_fraction:
-    share of trajectories reserved for held-out pairs, in [0, 1) (reserved trajectories stay
-    unlabelled when n_heldout_pairs is 0); teacher: "deterministic" or "bradley_terry";
-    temperature: BT's scale of return differences (> 0; ignored by "deterministic");
-    flip_ratio: share of strict training labels flipped, in [0, 1]; equal_threshold: return
-    differences up to this give "equal" (0.5), >= 0 (0: only exact ties); seed.
-    """
-
-    n_pairs: int
-    n_heldout_pairs: int = 0
-    heldout_fraction: float = 0.0
-    teacher: str = "deterministic"
-    temperature: float = 1.0
-    flip_ratio: float = 0.0
-    equal_threshold: float = 0.0
-    seed: int = 0
-
-    def __post_init__(self):
-        _require_int("n_pairs", self.n_pairs, minimum=1)
-        _require_int("n_heldout_pairs", self.n_heldout_pairs, minimum=0)
-        _require_int("seed", self.seed, minimum=0)
-        if self.teacher not in TEACHERS:
-            raise ValueError(f"teacher must be one of {', '.join(TEACHERS)}; got {self.teacher!r}")
-        _require_real("heldout_fraction", self.heldout_fraction)
-        if not 0.0 <= self.heldout_fraction < 1.0:
-            raise ValueError(f"heldout_fraction must be in [0, 1), got {self.heldout_fraction}")
-        if self.n_heldout_pairs > 0 and self.heldout_fraction == 0.0:
-            raise ValueError(f"n_heldout_pairs={self.n_heldout_pairs} needs heldout_fraction > 0 "
-                             "(held-out pairs use trajectories reserved for them)")
-        _require_real("temperature", self.temperature)
-        if not self.temperature > 0:
-            raise ValueError(f"temperature must be > 0, got {self.temperature}")
-        _require_real("flip_ratio", self.flip_ratio)
-        if not 0.0 <= self.flip_ratio <= 1.0:
-            raise ValueError(f"flip_ratio must be in [0, 1], got {self.flip_ratio}")
-        _require_real("equal_threshold", self.equal_threshold)
-        if not self.equal_threshold >= 0:
-            raise ValueError(f"equal_threshold must be >= 0, got {self.equal_threshold}")
-
-
-def _require_int(name: str, value, *, minimum: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
-
-
-def _require_real(name: str, value) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) or not np.isfinite(value):
-        raise ValueError(f"{name} must be a finite number, got {value!r}")
 
 
 @dataclass(frozen=True, eq=False)
 class PreferenceLabels:
     """Labelled pairs: first [K], second [K] (trajectory indices), label [K] in {0, 0.5, 1},
-    heldout [K] (bool: pair belongs to the held-out split); n_trajectories; settings."""
+    heldout [K] (bool: pair belongs to the held-out split); n_trajectories; settings (params
+    `preferences`, what made them)."""
 
     first: np.ndarray
     second: np.ndarray
     label: np.ndarray
     heldout: np.ndarray
     n_trajectories: int
-    settings: PreferenceSettings
+    settings: PreferenceParams
 
     def __post_init__(self):
         _validate_arrays(self.first, self.second, self.label, self.heldout, self.n_trajectories, where="labels")
@@ -153,14 +100,14 @@ class PreferenceLabels:
         return path
 
     @classmethod
-    def load(cls, path: str | os.PathLike, expected_settings: PreferenceSettings | None = None) -> "PreferenceLabels":
+    def load(cls, path: str | os.PathLike, expected_settings: PreferenceParams | None = None) -> "PreferenceLabels":
         """Read labels written by `save`; ValueError naming the file if anything is off."""
         path = Path(path)
         try:
             with np.load(path, allow_pickle=False) as archive:
                 arrays = {k: archive[k] for k in ("first", "second", "label", "heldout", "header")}
             header = json.loads(str(arrays["header"]))
-            settings = PreferenceSettings(**header["settings"])
+            settings = PreferenceParams(**header["settings"])  # a record of what made them: the keys must match
             labels = cls(arrays["first"], arrays["second"], arrays["label"], arrays["heldout"],
                          int(header["n_trajectories"]), settings)
         except FileNotFoundError:
@@ -170,7 +117,7 @@ class PreferenceLabels:
         if header.get("format") != LABELS_FORMAT or header.get("sha256") != labels.content_hash():
             raise ValueError(f"{path} is corrupt: its content does not match its header")
         if expected_settings is not None and settings != expected_settings:
-            differing = [f.name for f in fields(PreferenceSettings)
+            differing = [f.name for f in fields(PreferenceParams)
                          if getattr(settings, f.name) != getattr(expected_settings, f.name)]
             raise ValueError(f"{path} was made with other settings; differing: {', '.join(differing)}")
         return labels
@@ -193,8 +140,12 @@ def _validate_arrays(first, second, label, heldout, n_trajectories, *, where: st
 # ---------------------------------------------------------------- the teacher
 
 
-def make_preferences(returns: np.ndarray, settings: PreferenceSettings) -> PreferenceLabels:
-    """Label pairs of trajectories by their true `returns` [E]; see the module docstring."""
+def make_preferences(returns: np.ndarray, settings: PreferenceParams) -> PreferenceLabels:
+    """Label pairs of trajectories by their true `returns` [E]; see the module docstring.
+
+    settings: params `preferences`. Labels without held-out pairs take n_heldout_pairs 0 and
+    heldout_fraction 0 (which params.yaml does not allow: its held-out pairs measure accuracy).
+    """
     returns = np.asarray(returns, dtype=np.float64)
     if returns.ndim != 1 or len(returns) < 2 or not np.isfinite(returns).all():
         raise ValueError(f"returns must be a 1-d array of >= 2 finite numbers, got shape {returns.shape}")
@@ -254,7 +205,7 @@ def _decode_pair_codes(codes: np.ndarray, m: int) -> tuple[np.ndarray, np.ndarra
     return i, j
 
 
-def _teacher_labels(differences: np.ndarray, settings: PreferenceSettings, rng: np.random.Generator) -> np.ndarray:
+def _teacher_labels(differences: np.ndarray, settings: PreferenceParams, rng: np.random.Generator) -> np.ndarray:
     """y for return differences R_first - R_second."""
     if settings.teacher == "deterministic":
         label = (differences > 0).astype(np.float64)

@@ -21,7 +21,7 @@ import gymnasium as gym
 
 from cdpc.envs import source_rewards
 from cdpc.envs.mujoco_envs import reacher_obs_dim
-from cdpc.envs.pairs import DomainPair
+from cdpc.envs.pairs import MUJOCO_PAIR_NAMES, PAIR_ENV_IDS, DomainPair
 
 _ENVS = "cdpc.envs.mujoco_envs"
 
@@ -40,16 +40,8 @@ ENV_SPECS: dict[str, tuple[str, dict, int, int, int]] = {
 }
 STOCK_DIMS = {"Reacher-v5": (10, 2)}
 
-# pair name -> (source id, target id)
-PAIR_IDS = {
-    **{
-        f"reacher-{n}joints": ("cdpc/Reacher-obsreward-v0", f"cdpc/Reacher-{n}joints-v0")
-        for n in (3, 4, 5, 6)
-    },
-    "halfcheetah-3legs": ("cdpc/HalfCheetah-obsreward-v0", "cdpc/HalfCheetah-3legs-v0"),
-    "walker-head": ("cdpc/Walker2d-obsreward-v0", "cdpc/Walker2d-head-v0"),
-    "halfcheetah-stand": ("cdpc/HalfCheetah-obsreward-v0", "cdpc/HalfCheetah-stand-v0"),
-}
+# pair name -> (source id, target id): the MuJoCo rows of the study's one pair table
+PAIR_IDS = {name: PAIR_ENV_IDS[name] for name in MUJOCO_PAIR_NAMES}
 
 
 def register_envs() -> None:

@@ -12,36 +12,24 @@ from typing import Callable
 import gymnasium as gym
 
 
-# The pair names, fixed here so that params can be validated without importing
-# the simulators (robosuite's first import is slow). A test checks they match.
-MUJOCO_PAIR_NAMES = (
-    "reacher-3joints",
-    "reacher-4joints",
-    "reacher-5joints",
-    "reacher-6joints",
-    "halfcheetah-3legs",
-    "walker-head",
-    "halfcheetah-stand",
-)
-ROBOSUITE_PAIR_NAMES = (
-    "panda-iiwa-lift",
-    "panda-iiwa-door",
-    "panda-iiwa-nutassemblyround",
-    "panda-stack-pickplace",
-)
-PAIR_NAMES = MUJOCO_PAIR_NAMES + ROBOSUITE_PAIR_NAMES
-
-# pair -> (source env id, target env id); a test checks it against the families' pairs().
-PAIR_ENV_IDS: dict[str, tuple[str, str]] = {
-    **{f"reacher-{n}joints": ("cdpc/Reacher-obsreward-v0", f"cdpc/Reacher-{n}joints-v0") for n in (3, 4, 5, 6)},
-    "halfcheetah-3legs": ("cdpc/HalfCheetah-obsreward-v0", "cdpc/HalfCheetah-3legs-v0"),
-    "walker-head": ("cdpc/Walker2d-obsreward-v0", "cdpc/Walker2d-head-v0"),
-    "halfcheetah-stand": ("cdpc/HalfCheetah-obsreward-v0", "cdpc/HalfCheetah-stand-v0"),
-    "panda-iiwa-lift": ("cdpc/Panda-Lift-v0", "cdpc/IIWA-Lift-v0"),
-    "panda-iiwa-door": ("cdpc/Panda-Door-v0", "cdpc/IIWA-Door-v0"),
-    "panda-iiwa-nutassemblyround": ("cdpc/Panda-NutAssemblyRound-v0", "cdpc/IIWA-NutAssemblyRound-v0"),
-    "panda-stack-pickplace": ("cdpc/Panda-Stack-v0", "cdpc/Panda-PickPlaceCan-v0"),
+# The study's domain pairs, in one table: pair -> (family, source env id, target env id). It
+# lives here, apart from the simulators, so that params can be validated without importing
+# them (robosuite's first import is slow); each family module builds the pairs of its family
+# from it (a test checks that they agree).
+PAIR_TABLE: dict[str, tuple[str, str, str]] = {
+    **{f"reacher-{n}joints": ("mujoco", "cdpc/Reacher-obsreward-v0", f"cdpc/Reacher-{n}joints-v0") for n in (3, 4, 5, 6)},
+    "halfcheetah-3legs": ("mujoco", "cdpc/HalfCheetah-obsreward-v0", "cdpc/HalfCheetah-3legs-v0"),
+    "walker-head": ("mujoco", "cdpc/Walker2d-obsreward-v0", "cdpc/Walker2d-head-v0"),
+    "halfcheetah-stand": ("mujoco", "cdpc/HalfCheetah-obsreward-v0", "cdpc/HalfCheetah-stand-v0"),
+    "panda-iiwa-lift": ("robosuite", "cdpc/Panda-Lift-v0", "cdpc/IIWA-Lift-v0"),
+    "panda-iiwa-door": ("robosuite", "cdpc/Panda-Door-v0", "cdpc/IIWA-Door-v0"),
+    "panda-iiwa-nutassemblyround": ("robosuite", "cdpc/Panda-NutAssemblyRound-v0", "cdpc/IIWA-NutAssemblyRound-v0"),
+    "panda-stack-pickplace": ("robosuite", "cdpc/Panda-Stack-v0", "cdpc/Panda-PickPlaceCan-v0"),
 }
+PAIR_ENV_IDS: dict[str, tuple[str, str]] = {name: (source, target) for name, (_, source, target) in PAIR_TABLE.items()}
+MUJOCO_PAIR_NAMES = tuple(name for name, (family, _, _) in PAIR_TABLE.items() if family == "mujoco")
+ROBOSUITE_PAIR_NAMES = tuple(name for name, (family, _, _) in PAIR_TABLE.items() if family == "robosuite")
+PAIR_NAMES = tuple(PAIR_TABLE)
 
 
 def env_key(env_id: str) -> str:

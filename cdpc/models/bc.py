@@ -10,10 +10,11 @@ from __future__ import annotations
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 from torch import nn
 from tqdm.auto import trange
 
-from cdpc.models.normalizer import Checkpointed, Normalizer, as_tensor, check_last_dim
+from cdpc.models.normalizer import Checkpointed, Normalizer, as_tensor, check_last_dim, inference_copy
 
 
 class BCPolicy(Checkpointed):
@@ -53,6 +54,31 @@ class BCPolicy(Checkpointed):
         """Actions without gradients; a numpy array in gives a numpy array out."""
         actions = self(states)
         return actions.cpu().numpy() if not isinstance(states, torch.Tensor) else actions
+
+    @torch.no_grad()
+    def inference(self, device: torch.device) -> "BCInference":
+        """This policy's inference form on `device` (cdpc.models.normalizer explains the idea)."""
+        linears = [module for module in self.net if isinstance(module, nn.Linear)]
+        layers = [(inference_copy(m.weight, device), inference_copy(m.bias, device)) for m in linears]
+        layers[0] = self.state_normalizer.fold_into(*layers[0])
+        low, high = self.low.detach().to(device, torch.float32), self.high.detach().to(device, torch.float32)
+        scale = 0.5 * (high - low)
+        return BCInference(layers, scale, low + scale)
+
+
+class BCInference:
+    """BCPolicy as plain tensors: actions = offset + scale · tanh(MLP(states)), states [..., d] on its device."""
+
+    def __init__(self, layers: list[tuple[torch.Tensor, torch.Tensor]], scale: torch.Tensor, offset: torch.Tensor):
+        self.layers, self.scale, self.offset = layers, scale, offset
+
+    def __call__(self, states: torch.Tensor) -> torch.Tensor:
+        x = states
+        last = len(self.layers) - 1
+        for index, (weight, bias) in enumerate(self.layers):
+            x = F.linear(x, weight, bias)
+            x = F.gelu(x) if index < last else x.tanh_()
+        return torch.addcmul(self.offset, x, self.scale)
 
 
 def train_bc(policy: BCPolicy, states, actions, *, iterations: int, batch_size: int = 128, lr: float = 5e-3,

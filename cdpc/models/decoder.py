@@ -13,9 +13,10 @@ output is a source state the source reward and simulator understand directly.
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
-from cdpc.models.normalizer import Checkpointed, Normalizer, as_tensor, check_last_dim
+from cdpc.models.normalizer import Checkpointed, Normalizer, as_tensor, check_last_dim, inference_copy
 
 
 class StateDecoder(Checkpointed):
@@ -46,6 +47,38 @@ class StateDecoder(Checkpointed):
         check_last_dim("target_states", target_states, self.target_dim, ndims=(3,))
         features, _ = self.lstm(self.target_normalizer.normalize(target_states))
         return self.source_normalizer.denormalize(self.head(self.dropout(features)))
+
+    @torch.no_grad()
+    def inference(self, device: torch.device) -> "DecoderInference":
+        """This decoder's inference form on `device`, time-major: the target normaliser folded
+        into the LSTM's input weights, the source de-normaliser into the head's last layer."""
+        lstm = self.lstm
+        w_ih, w_hh, b_ih, b_hh = (inference_copy(p, device, flush_subnormal=False) for p in
+                                  (lstm.weight_ih_l0, lstm.weight_hh_l0, lstm.bias_ih_l0, lstm.bias_hh_l0))
+        w_ih, b_ih = self.target_normalizer.fold_into(w_ih, b_ih)
+        (w1, b1), (w2, b2) = [(inference_copy(m.weight, device, flush_subnormal=False),
+                               inference_copy(m.bias, device, flush_subnormal=False))
+                              for m in self.head if isinstance(m, nn.Linear)]
+        source_mean, source_std = self.source_normalizer.stats(device)
+        head = [(w1, b1), (w2 * source_std[:, None], b2 * source_std + source_mean)]
+        return DecoderInference([w_ih.contiguous(), w_hh.contiguous(), b_ih, b_hh], head, self.hidden)
+
+
+class DecoderInference:
+    """StateDecoder as plain tensors on time-major trajectories: [T, B, d_tar] → [T, B, d_src].
+
+    Time-major because that is the layout the planner's rollout produces and the LSTM kernel
+    reads (`torch._VF.lstm`, the kernel behind nn.LSTM); eval semantics (no dropout).
+    """
+
+    def __init__(self, lstm: list[torch.Tensor], head: list[tuple[torch.Tensor, torch.Tensor]], hidden: int):
+        self.lstm, self.head, self.hidden = lstm, head, hidden
+
+    def __call__(self, trajectories: torch.Tensor) -> torch.Tensor:
+        zeros = trajectories.new_zeros(1, trajectories.shape[1], self.hidden)
+        features, _, _ = torch._VF.lstm(trajectories, (zeros, zeros), self.lstm, True, 1, 0.0, False, False, False)
+        (w1, b1), (w2, b2) = self.head
+        return F.linear(F.linear(features, w1, b1).relu_(), w2, b2)
 
 
 class StateEncoder(Checkpointed):

@@ -18,7 +18,7 @@ import torch
 from torch import nn
 from tqdm.auto import trange
 
-from cdpc.models.normalizer import Checkpointed, Normalizer, as_tensor, check_last_dim
+from cdpc.models.normalizer import Checkpointed, Normalizer, as_tensor, check_last_dim, inference_copy
 
 
 class EnsembleLinear(nn.Module):
@@ -165,6 +165,55 @@ class EnsembleDynamics(Checkpointed):
         x = x.view(padded // members, members, -1).transpose(0, 1)
         delta = self._run(x).transpose(0, 1).reshape(padded, self.state_dim)[:n]
         return states + self.delta_normalizer.denormalize(delta)
+
+
+    @torch.no_grad()
+    def inference(self, device: torch.device) -> "DynamicsInference":
+        """This ensemble's inference form on `device`: normalisers folded into the first layer
+        (inputs) and the last (the delta's de-normaliser); cdpc.models.normalizer explains it."""
+        linears = [module for module in self.net if isinstance(module, EnsembleLinear)]
+        layers = [(inference_copy(m.weight, device), inference_copy(m.bias, device)) for m in linears]
+        weight, bias = layers[0]
+        d = self.state_dim
+        state_mean, state_std = self.state_normalizer.stats(device)
+        action_mean, action_std = self.action_normalizer.stats(device)
+        # x_norm @ W = x @ (W / std) - (mean / std) @ W, for the state and the action rows of W.
+        state_weight = weight[:, :d] / state_std[:, None]
+        action_weight = weight[:, d:] / action_std[:, None]
+        bias = bias - (state_mean @ state_weight + action_mean @ action_weight)[:, None]
+        # s' = s + delta_norm * std + mean: scale the last layer's columns, shift its bias.
+        delta_mean, delta_std = self.delta_normalizer.stats(device)
+        last_weight, last_bias = layers[-1]
+        layers[-1] = (last_weight * delta_std, last_bias * delta_std + delta_mean)
+        return DynamicsInference(state_weight.contiguous(), bias.contiguous(), action_weight.contiguous(), layers[1:])
+
+
+class DynamicsInference:
+    """EnsembleDynamics as plain tensors, in the ensemble's layout [members, rows, ·].
+
+    `step(states, actions)` gives each member's next states for its own rows, the first layer
+    applied to [s, a] without concatenating them (s @ W_s + a @ W_a + b); `first(k)` is the
+    form of the first k members only (a one-member rollout costs a member's share).
+    """
+
+    def __init__(self, state_weight: torch.Tensor, first_bias: torch.Tensor, action_weight: torch.Tensor,
+                 later: list[tuple[torch.Tensor, torch.Tensor]]):
+        self.state_weight, self.first_bias, self.action_weight, self.later = state_weight, first_bias, action_weight, later
+        self.members = state_weight.shape[0]
+
+    def first(self, members: int) -> "DynamicsInference":
+        return DynamicsInference(self.state_weight[:members], self.first_bias[:members],
+                                 self.action_weight[:members], [(w[:members], b[:members]) for w, b in self.later])
+
+    def step(self, states: torch.Tensor, actions: torch.Tensor, out: torch.Tensor | None = None) -> torch.Tensor:
+        """Next states [M, rows, d] of states [M, rows, d] and actions [M, rows, a] (into `out` if given)."""
+        hidden = torch.baddbmm(self.first_bias, states, self.state_weight).baddbmm_(actions, self.action_weight).relu_()
+        last = len(self.later) - 1
+        for index, (weight, bias) in enumerate(self.later):
+            hidden = torch.baddbmm(bias, hidden, weight)
+            if index < last:
+                hidden.relu_()
+        return torch.add(states, hidden, out=out)  # the last layer already gives s' − s
 
 
 def train_dynamics(model: EnsembleDynamics, transitions, *, iterations: int, batch_size: int = 128,

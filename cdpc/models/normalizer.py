@@ -4,6 +4,11 @@ Networks learn faster on inputs and targets of unit scale, and a planner or loss
 their outputs back to physical units. The statistics therefore live *inside* the model as
 buffers: they move with `.to(device)` and are saved and loaded with the weights, so a model
 read back from disk can never be used with the wrong statistics.
+
+Each model also has an *inference form* (`inference(device)`): its weights read out once into
+plain tensors with the normalisers folded in (`Normalizer.fold_into`), for the planner's
+inner loop (`cdpc.imagination`). It computes what the module computes, under no_grad, in
+eval semantics, without the per-call checks and conversions.
 """
 
 from __future__ import annotations
@@ -82,6 +87,31 @@ class Normalizer(nn.Module):
 
     def extra_repr(self) -> str:
         return f"dim={self.dim}, min_std={self.min_std}"
+
+    def stats(self, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
+        """(mean, std) as float32 tensors on `device`."""
+        return self.mean.detach().to(device, torch.float32), self.std.detach().to(device, torch.float32)
+
+    def fold_into(self, weight: torch.Tensor, bias: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """A layer y = W·normalize(x) + b as y = W′x + b′ (W [out, in], nn.Linear's layout):
+        the inference forms of the models normalise for free."""
+        mean, std = self.stats(weight.device)
+        folded = weight / std
+        return folded.contiguous(), bias - folded @ mean
+
+
+def inference_copy(tensor: torch.Tensor, device: torch.device, flush_subnormal: bool = True) -> torch.Tensor:
+    """A float32 copy of a weight on `device` for a model's inference form.
+
+    flush_subnormal sets subnormal floats (|w| < 1.2e-38) to 0. Why: weight decay drives the
+    weights of dead ReLU units towards 0, and a trained dynamics model holds thousands of
+    subnormal weights. x86 CPUs multiply those ~10x slower: measured here, a control step took
+    59 ms instead of 8 ms. Zeroing them changes no prediction by more than ~1e-38 per weight.
+    """
+    copy = tensor.detach().to(device, torch.float32)
+    if not flush_subnormal:
+        return copy.clone()
+    return torch.where(copy.abs() < torch.finfo(copy.dtype).tiny, torch.zeros_like(copy), copy)
 
 
 class Checkpointed(nn.Module):

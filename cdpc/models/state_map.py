@@ -77,6 +77,15 @@ class MLPMap(Checkpointed):
         return {"in_dim": self.in_dim, "out_dim": self.out_dim, "hidden": list(self.hidden),
                 "activation": self.activation, **({"low": -1.0, "high": 1.0} if self.bounded else {})}
 
+    def inference(self, device: torch.device):
+        """The decoder interface of the planner (cdpc.imagination): time-major trajectories
+        [T, B, in_dim] → [T, B, out_dim]; a per-step map runs as the module itself."""
+        @torch.no_grad()
+        def decode(trajectories: torch.Tensor) -> torch.Tensor:
+            return self(trajectories.transpose(0, 1)).transpose(0, 1)
+
+        return decode
+
     def forward(self, x) -> torch.Tensor:
         x = as_tensor(x, self.device)
         check_last_dim("x", x, self.in_dim)

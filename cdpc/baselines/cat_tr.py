@@ -21,15 +21,15 @@ Orthogonal initialisation (SB3's) is applied to G, H and the value MLP, never to
 
 Normalisation. CAT has no target dataset, so G's input statistics (and the value
 network's) come from a short seeded rollout of uniform random actions before training
-(`CATSettings.normalizer_steps` target steps, 0: none). They are fixed afterwards (not a
+(params `cat_tr.normalizer_steps` target steps, 0: none). They are fixed afterwards (not a
 running normaliser) and **counted in the interaction budget**: `CATResult.interactions`
 = PPO's timesteps + normalizer_steps. G's output statistics are those of `source_states`
 when given (e.g. the source dataset's observations), else the identity. H's input is
 scaled by π_src's action box (centre, half-range).
 
 Budget. PPO collects whole rollouts of n_steps, so `settings.timesteps` is rounded *up* to
-a multiple of n_steps; `checkpoint_every` must itself be a multiple of n_steps (a
-ValueError otherwise: no silent change of a setting).
+a multiple of n_steps (`ppo_timesteps`); `checkpoint_every` must itself be a multiple of
+n_steps (params `cat_tr` refuses anything else: no silent change of a setting).
 
 Layout of `out_dir`:
   ppo.zip                              the final SB3 PPO (`PPO.load(path)` works without cdpc's env)
@@ -56,11 +56,8 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
-import pickle
-import random
-import warnings
 from contextlib import nullcontext
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from functools import partial
 from pathlib import Path
 from typing import Any, Callable
@@ -79,11 +76,12 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 from torch import nn
 from tqdm import tqdm
 
+from cdpc.config import CATParams
 from cdpc.envs import make_env
-from cdpc.experts import sb3_zip_bytes
-from cdpc.io import atomic_path, write_bytes_verified, write_json, write_text
+from cdpc.io import write_bytes_verified, write_json, write_text
 from cdpc.models.normalizer import Normalizer
 from cdpc.models.state_map import MLPMap
+from cdpc.sb3_resume import load_ppo_checkpoint, read_ppo_checkpoint, sb3_zip_bytes, write_ppo_checkpoint
 from cdpc.threads import torch_threads
 
 PPO_FILE = "ppo.zip"
@@ -105,83 +103,13 @@ _ACTIVATIONS = {"ReLU": nn.ReLU, "Tanh": nn.Tanh, "ELU": nn.ELU, "LeakyReLU": nn
 
 
 # --------------------------------------------------------------------------------------
-# Settings and result
+# Budget and result
 # --------------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class CATSettings:
-    """CAT's PPO settings: the TJU transfer repo's (n_steps 2048, 10 epochs, lr 3e-4, clip 0.2),
-    SB3's defaults otherwise (batch 64, γ 0.99, λ 0.95).
-
-    timesteps: PPO's target-interaction budget (rounded up to a multiple of n_steps).
-    checkpoint_every: timesteps between G checkpoints / resume points; a multiple of n_steps.
-    normalizer_steps: random-action target steps for G's input statistics (0: no normaliser).
-    """
-
-    timesteps: int = 2_000_000
-    n_steps: int = 2048
-    n_epochs: int = 10
-    batch_size: int = 64
-    learning_rate: float = 3e-4
-    clip_range: float = 0.2
-    gamma: float = 0.99
-    gae_lambda: float = 0.95
-    encoder_hidden: tuple[int, ...] = (64, 64)
-    value_hidden: tuple[int, ...] = (64, 64)
-    checkpoint_every: int = 20_480
-    normalizer_steps: int = 1000
-    log_std_init: float = 0.0
-
-    def __post_init__(self) -> None:
-        for name in ("encoder_hidden", "value_hidden"):
-            value = getattr(self, name)
-            try:
-                value = tuple(int(width) for width in value)
-            except (TypeError, ValueError):
-                raise ValueError(f"CATSettings.{name} must be a sequence of positive ints, got {value!r}") from None
-            if not value or min(value) < 1:
-                raise ValueError(f"CATSettings.{name} must be non-empty positive widths, got {value!r}")
-            object.__setattr__(self, name, value)
-        for name in ("timesteps", "n_steps", "n_epochs", "batch_size", "checkpoint_every"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                raise ValueError(f"CATSettings.{name} must be a positive integer, got {value!r}")
-        if isinstance(self.normalizer_steps, bool) or not isinstance(self.normalizer_steps, (int, np.integer)) \
-                or self.normalizer_steps < 0:
-            raise ValueError(f"CATSettings.normalizer_steps must be an integer >= 0, got {self.normalizer_steps!r}")
-        if self.batch_size > self.n_steps:
-            raise ValueError(f"CATSettings.batch_size must be <= n_steps={self.n_steps}, got {self.batch_size}")
-        if self.checkpoint_every % self.n_steps:
-            raise ValueError(f"CATSettings.checkpoint_every must be a multiple of n_steps={self.n_steps}, "
-                             f"got {self.checkpoint_every}")
-        if not self.learning_rate > 0:
-            raise ValueError(f"CATSettings.learning_rate must be positive, got {self.learning_rate!r}")
-        if not self.clip_range > 0:
-            raise ValueError(f"CATSettings.clip_range must be positive, got {self.clip_range!r}")
-        for name in ("gamma", "gae_lambda"):
-            if not 0 <= getattr(self, name) <= 1:
-                raise ValueError(f"CATSettings.{name} must be in [0, 1], got {getattr(self, name)!r}")
-        if not np.isfinite(self.log_std_init):
-            raise ValueError(f"CATSettings.log_std_init must be finite, got {self.log_std_init!r}")
-
-    @property
-    def ppo_timesteps(self) -> int:
-        """The PPO timesteps actually run: `timesteps` rounded up to whole rollouts."""
-        return -(-int(self.timesteps) // self.n_steps) * self.n_steps
-
-    def to_dict(self) -> dict[str, Any]:
-        out = asdict(self)
-        out["encoder_hidden"], out["value_hidden"] = list(self.encoder_hidden), list(self.value_hidden)
-        return out
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "CATSettings":
-        known = {f.name for f in fields(cls)}
-        unknown = set(data) - known
-        if unknown:
-            raise ValueError(f"unknown CATSettings keys {sorted(unknown)}; expected some of {sorted(known)}")
-        return cls(**data)
+def ppo_timesteps(settings: CATParams) -> int:
+    """The PPO timesteps actually run: `timesteps` rounded up to whole rollouts of n_steps."""
+    return -(-int(settings.timesteps) // settings.n_steps) * settings.n_steps
 
 
 @dataclass
@@ -403,66 +331,6 @@ def checkpoint_iterations(out_dir: str | Path) -> list[int]:
     return sorted(steps)
 
 
-# a wrapper's state is all its attributes (TimeLimit's step count, Monitor's episode sums, the env
-# checker's flags and last data...) but these
-_WRAPPER_SKIP = ("env", "results_writer")
-
-
-def _env_chain(env) -> list:
-    """[outermost wrapper, ..., the unwrapped env]."""
-    chain = [env]
-    while isinstance(chain[-1], gym.Wrapper):
-        chain.append(chain[-1].env)
-    return chain
-
-
-def _env_state(venv: DummyVecEnv) -> list[dict] | None:
-    """Everything that decides the env's next steps, or None where it cannot be captured."""
-    import mujoco
-
-    states = []
-    for env in venv.envs:
-        chain = _env_chain(env)
-        base = chain[-1]
-        if not (isinstance(getattr(base, "model", None), mujoco.MjModel)
-                and isinstance(getattr(base, "data", None), mujoco.MjData)):
-            return None
-        spec = mujoco.mjtState.mjSTATE_INTEGRATION
-        physics = np.empty(mujoco.mj_stateSize(base.model, spec), dtype=np.float64)
-        mujoco.mj_getState(base.model, base.data, physics, spec)
-        wrappers = [{name: copy.deepcopy(value) for name, value in vars(w).items() if name not in _WRAPPER_SKIP}
-                    for w in chain[:-1]]
-        states.append({"physics": physics, "np_random": copy.deepcopy(base.np_random.bit_generator.state),
-                       "np_random_seed": getattr(base, "_np_random_seed", None), "wrappers": wrappers})
-    return states
-
-
-def _set_env_state(venv: DummyVecEnv, states: list[dict]) -> None:
-    import mujoco
-
-    for env, state in zip(venv.envs, states):
-        chain = _env_chain(env)
-        base = chain[-1]
-        mujoco.mj_setState(base.model, base.data, state["physics"], mujoco.mjtState.mjSTATE_INTEGRATION)
-        mujoco.mj_kinematics(base.model, base.data)  # body positions of the restored state
-        base.np_random.bit_generator.state = state["np_random"]
-        if state["np_random_seed"] is not None:
-            base._np_random_seed = state["np_random_seed"]
-        for wrapper, attrs in zip(chain[:-1], state["wrappers"]):
-            for name, value in attrs.items():
-                setattr(wrapper, name, copy.deepcopy(value))
-
-
-def _rng_state() -> dict:
-    return {"python": random.getstate(), "numpy": np.random.get_state(), "torch": torch.get_rng_state()}
-
-
-def _set_rng_state(state: dict) -> None:
-    random.setstate(state["python"])
-    np.random.set_state(state["numpy"])
-    torch.set_rng_state(state["torch"])
-
-
 def _write_log(path: Path, rows: list[dict]) -> pd.DataFrame:
     frame = pd.DataFrame(rows, columns=list(LOG_COLUMNS))
     write_text(path, frame.to_csv(index=False))
@@ -535,14 +403,21 @@ def _tensors_sha256(tensors: dict[str, torch.Tensor]) -> str:
     return digest.hexdigest()
 
 
+def _restart_hint(out_dir: Path) -> str:
+    return f"Delete {out_dir / CHECKPOINT_DIR} to start CAT-TR over."
+
+
 def _make_venv(target_id: str, env_kwargs: dict) -> DummyVecEnv:
     return DummyVecEnv([lambda: Monitor(make_env(target_id, **env_kwargs))])
 
 
-def train_cat(target_id: str, source_expert_path: str | Path, settings: CATSettings, *, seed: int,
+def train_cat(target_id: str, source_expert_path: str | Path, settings: CATParams, *, seed: int,
               out_dir: str | Path, max_episode_steps: int = 0, progress: bool = True,
               source_states: np.ndarray | None = None, device: str = "cpu", threads: int = 1) -> CATResult:
     """Train CAT-TR in `target_id` guided by the SAC expert at `source_expert_path`; resumable.
+
+    settings: params `cat_tr` (CAT's PPO settings: the TJU transfer repo's n_steps 2048, 10
+    epochs, lr 3e-4, clip 0.2; SB3's defaults otherwise: batch 64, gamma 0.99, lambda 0.95).
 
     seed: PPO's seed (networks, action noise, minibatches) and the normaliser rollout's; the
     training episodes are reset from `training_reset_seed(seed)`, away from the evaluation's.
@@ -553,8 +428,8 @@ def train_cat(target_id: str, source_expert_path: str | Path, settings: CATSetti
     """
     from cdpc.experts import load_expert
 
-    if not isinstance(settings, CATSettings):
-        raise TypeError(f"settings must be a CATSettings, got {type(settings).__name__}")
+    if not isinstance(settings, CATParams):
+        raise TypeError(f"settings must be the params section cat_tr (CATParams), got {type(settings).__name__}")
     if isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer)) \
             or max_episode_steps < 0:
         raise ValueError(f"max_episode_steps must be an integer >= 0, got {max_episode_steps!r}")
@@ -579,13 +454,13 @@ def train_cat(target_id: str, source_expert_path: str | Path, settings: CATSetti
 
     # what a checkpoint must share with this call to be continued (timesteps may grow: a run can be extended)
     identity = {"target_id": target_id, "seed": int(seed), "training_reset_seed": training_reset_seed(seed),
-                "settings": {k: v for k, v in settings.to_dict().items() if k != "timesteps"},
+                "settings": {k: v for k, v in asdict(settings).items() if k != "timesteps"},
                 "max_episode_steps": int(max_episode_steps), "source_actor": actor_config,
                 "source_actor_sha256": _tensors_sha256(actor_state),
                 "source_stats": source_stats}
     resume_dir = out_dir / CHECKPOINT_DIR / RESUME_DIR
-    state = _read_resume(resume_dir)
-    total = settings.ppo_timesteps
+    state = read_ppo_checkpoint(resume_dir, RESUME_FILE, _restart_hint(out_dir))
+    total = ppo_timesteps(settings)
     if state is not None:
         differs = [k for k in identity if json.loads(json.dumps(identity[k])) != state["identity"].get(k)]
         if differs:
@@ -612,15 +487,17 @@ def train_cat(target_id: str, source_expert_path: str | Path, settings: CATSetti
                 venv.seed(training_reset_seed(seed))  # replaces the reset PPO queued with `seed`
                 resumed_from, rows = 0, []
             else:
-                model = _load_resume(resume_dir, state, venv, device)
+                model = load_ppo_checkpoint(resume_dir, RESUME_FILE, state, venv, device,
+                                            int(state["identity"]["training_reset_seed"]), _restart_hint(out_dir))
                 resumed_from, rows = int(state["timesteps"]), state["extra"]["rows"]
                 if progress:
-                    print(f"[cat] {target_id}: resuming from timestep {resumed_from} of {resume_dir}")
+                    print(f"[cat_tr] {target_id}: resuming from timestep {resumed_from} of {resume_dir}")
             model.set_logger(Logger(folder=None, output_formats=[]))
 
             def checkpoint(steps: int) -> None:
                 state_encoder_of(model).save(checkpoint_path(out_dir, steps))
-                _write_resume(resume_dir, model, venv, steps, identity, {"rows": json.loads(json.dumps(rows))})
+                write_ppo_checkpoint(resume_dir, model, venv, RESUME_FILE, steps, identity,
+                                     {"rows": json.loads(json.dumps(rows))})
                 _write_log(out_dir / LOG_FILE, rows)
 
             if state is None:
@@ -639,62 +516,10 @@ def train_cat(target_id: str, source_expert_path: str | Path, settings: CATSetti
             encoder = state_encoder_of(model)
             encoder.save(out_dir / ENCODER_FILE)
             log = _write_log(out_dir / LOG_FILE, rows)
-            write_json(out_dir / "cat.json", {**identity, "source_expert": str(source_expert_path),
-                                              "ppo_timesteps": steps, "interactions": steps + settings.normalizer_steps})
+            # no paths: the folder must not depend on where the project lives (the identity names the actor by its hash)
+            write_json(out_dir / "cat_tr.json", {**identity, "ppo_timesteps": steps,
+                                                 "interactions": steps + settings.normalizer_steps})
             return CATResult(model=model, state_encoder=encoder, interactions=steps + settings.normalizer_steps,
                              log=log, resumed_from=resumed_from)
     finally:
         venv.close()
-
-
-def _read_resume(resume_dir: Path) -> dict | None:
-    path = resume_dir / RESUME_FILE
-    if not path.exists():
-        return None
-    try:
-        state = json.loads(path.read_text())
-        for key in ("timesteps", "ppo_file", "state_file", "identity"):
-            state[key]
-        with open(resume_dir / state["state_file"], "rb") as handle:
-            state["extra"] = pickle.load(handle)
-    except (OSError, json.JSONDecodeError, KeyError, TypeError, pickle.UnpicklingError, EOFError) as err:
-        raise RuntimeError(f"corrupt CAT checkpoint in {resume_dir}: {err!r}; delete the folder to start over") from err
-    return state
-
-
-def _write_resume(resume_dir: Path, model: PPO, venv: DummyVecEnv, steps: int, identity: dict, extra: dict) -> None:
-    """PPO + RNGs + env state at `steps`; resume.json (atomic, last) says which files belong together."""
-    resume_dir.mkdir(parents=True, exist_ok=True)
-    ppo_file, state_file = f"ppo_{steps:07d}.zip", f"state_{steps:07d}.pkl"
-    write_bytes_verified(resume_dir / ppo_file, sb3_zip_bytes(model))
-    payload = {**extra, "rng": _rng_state(), "env": _env_state(venv)}
-    with atomic_path(resume_dir / state_file) as tmp:
-        with open(tmp, "wb") as handle:
-            pickle.dump(payload, handle)
-    write_json(resume_dir / RESUME_FILE, {"timesteps": int(steps), "ppo_file": ppo_file, "state_file": state_file,
-                                          "identity": identity})
-    for path in resume_dir.iterdir():  # orphans of earlier checkpoints
-        if path.name not in (RESUME_FILE, ppo_file, state_file) and not path.name.startswith("."):
-            path.unlink(missing_ok=True)
-
-
-def _load_resume(resume_dir: Path, state: dict, venv: DummyVecEnv, device: str) -> PPO:
-    path = resume_dir / state["ppo_file"]
-    try:
-        model = PPO.load(path, env=venv, device=device, force_reset=False)
-    except Exception as err:
-        raise RuntimeError(f"corrupt CAT checkpoint model {path}: {err!r}; delete {resume_dir} to start over") from err
-    extra = state["extra"]
-    first_reset_seed = int(state["identity"]["training_reset_seed"])
-    if model._last_obs is None:  # a checkpoint before the first rollout: PPO.load queued a reset with `seed`
-        venv.seed(first_reset_seed)
-    elif extra["env"] is None:
-        warnings.warn(f"the env of {resume_dir} has no capturable state: the resumed run starts a new episode "
-                      "(reproducible, but not identical to an uninterrupted run)", stacklevel=3)
-        model._last_obs = None
-        venv.seed(first_reset_seed + int(state["timesteps"]))
-    else:
-        venv._reset_seeds()  # PPO.load queued a seeded reset; the episode continues instead
-        _set_env_state(venv, extra["env"])
-    _set_rng_state(extra["rng"])
-    return model

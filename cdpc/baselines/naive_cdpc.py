@@ -24,7 +24,7 @@ What is reused and what is new:
 
     L(ψ) = BT( Σ_t r̂(φ(s_t), ψ(a_t), φ(s_{t+1})) over τ_i,  same over τ_j,  y_ij )
 
-Pairs: `settings.source_pairs` distinct pairs of source episodes are drawn once from the
+Pairs: `settings.source_pairs` (params `naive_cdpc`) distinct pairs of source episodes are drawn once from the
 seed (`source_preference_pairs`) and every step samples `batch_pairs` of them with a seeded
 torch.Generator, as decoder training samples its labelled target pairs.
 φ is frozen, so the encoded states of every source transition are computed once, up front.
@@ -43,7 +43,7 @@ from __future__ import annotations
 
 import copy
 import hashlib
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -53,6 +53,7 @@ from tqdm.auto import tqdm
 
 from cdpc import losses
 from cdpc.baselines.reward_model import RewardModel, padded_episode_rows
+from cdpc.config import NaiveParams
 from cdpc.data.source import SourceDataset
 from cdpc.experts import policy_actions
 from cdpc.models import MLPMap, Normalizer, StateDecoder
@@ -62,38 +63,6 @@ from cdpc.resume import LOG_FILE, resume_or_start, write_log, write_state
 FINAL_FILE = "action_encoder.pt"
 LOG_COLUMNS = ("iteration", "loss", "batch_pref_accuracy")
 ENCODE_CHUNK = 65536  # rows of source transitions encoded by φ at a time
-
-
-@dataclass(frozen=True)
-class NaiveSettings:
-    """Hyperparameters of action-encoder training (batch and lr: the decoder's, App. C.2).
-
-    source_pairs: how many distinct labelled pairs of source episodes are drawn (once, from
-    the seed); each iteration samples `batch_pairs` of them. equal_threshold: two source
-    returns this close (or closer) are labelled equal (0.5).
-    """
-
-    iterations: int = 500
-    batch_pairs: int = 32
-    lr: float = 1e-3
-    checkpoint_every: int = 50
-    source_pairs: int = 5000
-    hidden: tuple[int, ...] = (64, 64)
-    equal_threshold: float = 0.0
-
-    def __post_init__(self):
-        for name in ("iterations", "batch_pairs", "checkpoint_every", "source_pairs"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"{name} must be a positive integer, got {value!r}")
-        if isinstance(self.lr, bool) or not isinstance(self.lr, (int, float)) or not 0 < self.lr < float("inf"):
-            raise ValueError(f"lr must be a positive finite number, got {self.lr!r}")
-        hidden = tuple(self.hidden) if isinstance(self.hidden, (tuple, list)) else None
-        if not hidden or any(isinstance(w, bool) or not isinstance(w, int) or w < 1 for w in hidden):
-            raise ValueError(f"hidden must be a non-empty list of positive integer widths, got {self.hidden!r}")
-        object.__setattr__(self, "hidden", hidden)
-        if not isinstance(self.equal_threshold, (int, float)) or not 0 <= self.equal_threshold < float("inf"):
-            raise ValueError(f"equal_threshold must be a finite number >= 0, got {self.equal_threshold!r}")
 
 
 # ----------------------------------------------------------------------------- labelled source pairs
@@ -182,7 +151,7 @@ def mapped_target_returns(action_encoder: torch.nn.Module, reward_model: torch.n
 # ----------------------------------------------------------------------------- training ψ
 
 
-def new_action_encoder(source: SourceDataset, target_action_low, target_action_high, settings: NaiveSettings,
+def new_action_encoder(source: SourceDataset, target_action_low, target_action_high, settings: NaiveParams,
                        seed: int) -> MLPMap:
     """ψ with the source actions' statistics, bounded to the target action box, initialised from `seed`.
 
@@ -210,7 +179,7 @@ def checkpoint_iterations(out_dir: str | Path) -> list[int]:
 
 
 def train_action_encoder(source: SourceDataset, state_encoder: torch.nn.Module, reward_model: RewardModel,
-                         target_action_low, target_action_high, settings: NaiveSettings, *, seed: int,
+                         target_action_low, target_action_high, settings: NaiveParams, *, seed: int,
                          out_dir: str | Path, progress: bool = True) -> tuple[MLPMap, pd.DataFrame]:
     """Train ψ by reverse preference consistency (module docstring); return it and the log.
 
@@ -223,8 +192,8 @@ def train_action_encoder(source: SourceDataset, state_encoder: torch.nn.Module, 
     run (settings, seed, pairs, φ and r̂).
     """
     _check_source(source)
-    if not isinstance(settings, NaiveSettings):
-        raise TypeError(f"settings must be NaiveSettings, got {type(settings).__name__}")
+    if not isinstance(settings, NaiveParams):
+        raise TypeError(f"settings must be the params section naive_cdpc (NaiveParams), got {type(settings).__name__}")
     if not isinstance(reward_model, RewardModel):
         raise TypeError(f"reward_model must be the learner's RewardModel (fitted to preference labels), got "
                         f"{type(reward_model).__name__}")

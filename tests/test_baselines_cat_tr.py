@@ -2,25 +2,34 @@
 
 from __future__ import annotations
 
+import dataclasses
+import math
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
 import torch
 from stable_baselines3 import SAC
 
-from cdpc.baselines.cat import (CATSettings, cat_policy, checkpoint_iterations, checkpoint_path, train_cat)
+from cdpc import config
+from cdpc.baselines.cat_tr import cat_policy, checkpoint_iterations, checkpoint_path, ppo_timesteps, train_cat
 from cdpc.envs import make_env, pair
 from cdpc.evaluate import episode_returns
 from cdpc.experts import load_expert, policy_actions, save_expert
 from cdpc.models.state_map import MLPMap
+from conftest import section
 
 PAIR = pair("reacher-3joints")
 EPISODE = 20  # mid-rollout episode ends (64 % 20 != 0), so resume must restore a running episode
 
 
-def tiny(**overrides) -> CATSettings:
+def tiny(**overrides) -> config.CATParams:
+    """params.yaml's cat_tr section, tiny."""
     base = dict(timesteps=128, n_steps=64, n_epochs=2, batch_size=32, checkpoint_every=64, normalizer_steps=50)
-    return CATSettings(**{**base, **overrides})
+    return section("cat_tr", **{**base, **overrides})
 
 
 @pytest.fixture(scope="module")
@@ -126,7 +135,7 @@ def test_source_frozen_encoders_learn_and_resume_is_identical(source_expert, tmp
 
 def test_resume_after_a_kill_matches(source_expert, tmp_path, monkeypatch):
     full = run(source_expert, tmp_path / "full", timesteps=192)
-    import cdpc.baselines.cat as cat
+    import cdpc.baselines.cat_tr as cat
 
     original = cat.PPO.learn
     calls = {"n": 0}
@@ -146,6 +155,22 @@ def test_resume_after_a_kill_matches(source_expert, tmp_path, monkeypatch):
     resumed = run(source_expert, tmp_path / "killed", timesteps=192)
     assert resumed.resumed_from == 64
     assert_same_state(state(full.model.policy), state(resumed.model.policy))
+    # every file of the folder (the checkpoint's state pickle, its env and RNG state included)
+    assert folder_bytes(tmp_path / "killed") == folder_bytes(tmp_path / "full")
+
+
+def folder_bytes(folder: Path) -> dict[str, bytes]:
+    return {str(path.relative_to(folder)): path.read_bytes() for path in sorted(folder.rglob("*")) if path.is_file()}
+
+
+def test_the_folder_is_byte_identical_in_another_process_and_place(source_expert, tmp_path):
+    """No timings, no per-process keys, no paths: DVC sees the same hash wherever it reruns."""
+    run(source_expert, tmp_path / "here")
+    script = (f"import sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); "
+              f"from pathlib import Path; from test_baselines_cat_tr import run; "
+              f"run(Path({str(source_expert)!r}), Path({str(tmp_path / 'elsewhere' / 'deeper')!r}))")
+    subprocess.run([sys.executable, "-c", script], check=True, cwd=tmp_path)
+    assert folder_bytes(tmp_path / "here") == folder_bytes(tmp_path / "elsewhere" / "deeper")
 
 
 def test_checkpoints_at_the_right_timesteps(source_expert, tmp_path):
@@ -179,7 +204,7 @@ def test_deterministic_for_a_seed(source_expert, tmp_path):
 
 
 def test_training_never_resets_to_an_evaluation_initial_state(source_expert, tmp_path, monkeypatch):
-    import cdpc.baselines.cat as cat
+    import cdpc.baselines.cat_tr as cat
     from cdpc.evaluate import EVALUATION_SEED, VALIDATION_SEED
     from conftest import record_resets
 
@@ -209,18 +234,15 @@ def test_other_settings_in_the_same_folder_raise(source_expert, tmp_path):
 
 @pytest.mark.parametrize("field, value", [
     ("timesteps", 0), ("n_steps", 0), ("n_epochs", -1), ("batch_size", 1000), ("learning_rate", 0.0),
-    ("clip_range", 0.0), ("gamma", 1.5), ("gae_lambda", -0.1), ("encoder_hidden", ()), ("value_hidden", (0,)),
-    ("checkpoint_every", 100), ("normalizer_steps", -1), ("timesteps", 1.5),
+    ("clip_range", 0.0), ("gamma", 1.5), ("gae_lambda", -0.1), ("encoder_hidden", []), ("value_hidden", [0]),
+    ("checkpoint_every", 100), ("normalizer_steps", -1), ("timesteps", 1.5), ("log_std_init", math.inf),
 ])
 def test_bad_settings_name_the_field(field, value):
-    with pytest.raises(ValueError, match=field):
-        tiny(**{field: value})
+    """The notebook's validation of the cat_tr section: its rules and the checks across its keys."""
+    with pytest.raises(config.ParamsError, match=f"cat_tr.{field} = "):
+        config.validate_section("cat_tr", {**dataclasses.asdict(tiny()), field: value})
 
 
-def test_settings_round_trip():
-    settings = tiny(encoder_hidden=[32, 32])
-    assert settings.encoder_hidden == (32, 32)
-    assert CATSettings.from_dict(settings.to_dict()) == settings
-    with pytest.raises(ValueError, match="unknown"):
-        CATSettings.from_dict({"nsteps": 3})
-    assert CATSettings().ppo_timesteps == 2_000_896  # 2e6 rounded up to whole rollouts of 2048
+def test_ppo_timesteps_are_whole_rollouts():
+    assert ppo_timesteps(tiny(timesteps=2_000_000, n_steps=2048)) == 2_000_896  # 2e6 rounded up to rollouts of 2048
+    assert ppo_timesteps(tiny(timesteps=128)) == 128

@@ -7,18 +7,19 @@ for π_src. The file runs in seconds.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pandas as pd
 import pytest
 import torch
 
-from cdpc import losses
+from cdpc import config, losses
 from cdpc.baselines import RewardModel
-from cdpc.baselines.naive import (
+from cdpc.baselines.naive_cdpc import (
     LOG_FILE,
     EncodedSourceEpisodes,
     NaivePolicy,
-    NaiveSettings,
     checkpoint_iterations,
     checkpoint_path,
     mapped_target_returns,
@@ -28,6 +29,7 @@ from cdpc.baselines.naive import (
 from cdpc.data import TargetDataset
 from cdpc.data.arrays import flat_layout
 from cdpc.data.source import SourceDataset
+from conftest import section
 from cdpc.models import MLPMap, StateDecoder, StateEncoder
 from cdpc.threads import torch_threads
 
@@ -93,9 +95,10 @@ def synthetic_source():
     return make_source(observations, actions, rewards)
 
 
-def small_settings(**overrides) -> NaiveSettings:
-    base = dict(iterations=40, batch_pairs=16, lr=3e-3, checkpoint_every=10, source_pairs=300, hidden=(16, 16))
-    return NaiveSettings(**{**base, **overrides})
+def small_settings(**overrides) -> config.NaiveParams:
+    """params.yaml's naive_cdpc section, smaller."""
+    base = dict(iterations=40, batch_pairs=16, lr=3e-3, checkpoint_every=10, source_pairs=300, hidden=[16, 16])
+    return section("naive_cdpc", **{**base, **overrides})
 
 
 def frozen_state_encoder() -> StateEncoder:
@@ -287,12 +290,12 @@ def test_only_a_source_dataset_and_the_learners_reward_model_are_taken(synthetic
 
 
 @pytest.mark.parametrize("bad", [dict(iterations=0), dict(batch_pairs=-1), dict(lr=0.0), dict(checkpoint_every=1.5),
-                                 dict(source_pairs=True), dict(hidden=()), dict(hidden=(64, 0)),
+                                 dict(source_pairs=True), dict(hidden=[]), dict(hidden=[64, 0]),
                                  dict(equal_threshold=-1.0)])
 def test_bad_settings_are_refused(bad):
     field = next(iter(bad))
-    with pytest.raises(ValueError, match=field):
-        NaiveSettings(**bad)
+    with pytest.raises(config.ParamsError, match=f"naive_cdpc.{field} = "):
+        config.validate_section("naive_cdpc", {**dataclasses.asdict(section("naive_cdpc")), **bad})
 
 
 # ------------------------------------------------------------------ the policy in the target

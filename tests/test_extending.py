@@ -1,0 +1,113 @@
+"""docs/extending.md's worked examples, applied to a copy of the project and run at smoke scale.
+
+Every block of the page that names a `file` is applied in order (a new file, a merge into a
+YAML file, or an insertion before or after a line), then the new stages run: the pair's
+expert, the baseline, the figure and a sweep condition with its aggregate.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import yaml
+
+from conftest import ROOT
+
+DOC = ROOT / "docs" / "extending.md"
+BLOCK = re.compile(r"^(`{3,})\w+ \{([^}]*)\}\n(.*?)^\1$", re.M | re.S)
+ATTRIBUTE = re.compile(r'(\w+)(?:="([^"]*)")?')
+TASK = "reacher-3joints"
+# the smoke profile, smaller still where nothing here needs more
+TINY = {"experts": {"eval_every": 100, "checkpoint_every": 100, "eval_episodes": 1,
+                    "source_steps": {"Reacher-obsreward-v0": 100}, "target_steps": {"Reacher-3joints-v0": 100}},
+        "evaluation": {"episodes": 1, "validation_episodes": 1}, "data": {"max_episode_steps": 10}}
+
+
+def doc_blocks() -> list[tuple[dict, str]]:
+    return [({name: value for name, value in ATTRIBUTE.findall(header)}, text)
+            for _, header, text in BLOCK.findall(DOC.read_text())]
+
+
+def deep_merge(base: dict, extra: dict) -> dict:
+    out = dict(base)
+    for key, value in extra.items():
+        out[key] = deep_merge(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out
+
+
+def apply(project: Path, attributes: dict, text: str) -> None:
+    path = project / attributes["file"]
+    if "new" in attributes:
+        path.write_text(text)
+    elif "merge" in attributes:
+        path.write_text(yaml.safe_dump(deep_merge(yaml.safe_load(path.read_text()), yaml.safe_load(text)),
+                                       sort_keys=False))
+    else:
+        anchor = attributes.get("after") or attributes["before"]
+        lines = path.read_text().splitlines(keepends=True)
+        at = next(i for i, line in enumerate(lines) if line.startswith(anchor))
+        lines.insert(at + 1 if "after" in attributes else at, text)
+        path.write_text("".join(lines))
+
+
+def run(project: Path, *command: str) -> str:
+    """A command of the project, in its own process (so it imports the copy's cdpc)."""
+    result = subprocess.run([sys.executable, "-m", *command], cwd=project, capture_output=True, text=True,
+                            env={**os.environ, "PYTHONPATH": str(project)})
+    assert result.returncode == 0, f"{' '.join(command)}:\n{result.stdout[-3000:]}\n{result.stderr[-3000:]}"
+    return result.stdout
+
+
+def test_the_page_has_an_example_of_each_and_says_where_it_goes():
+    blocks = doc_blocks()
+    files = [attributes["file"] for attributes, _ in blocks]
+    assert {"cdpc/envs/pairs.py", "notebooks/bc_all.py", "notebooks/fig_bc_all.py", "params.yaml", "dvc.yaml",
+            "cdpc/methods.py"} <= set(files)
+    for attributes, _ in blocks:
+        assert sum(key in attributes for key in ("new", "merge", "after", "before")) == 1, attributes
+
+
+def test_the_worked_examples_run(project_copy):
+    project = project_copy(profile="smoke", overrides=TINY)
+    for attributes, text in doc_blocks():
+        apply(project, attributes, text)
+    assert "ok" in run(project, "cdpc.config", "check")
+
+    # the pair: the new task is the study's, and its target expert trains
+    params = yaml.safe_load((project / "params.yaml").read_text())
+    assert "reacher-2joints" in params["study"]["tasks"]
+    params["experts"]["target_steps"]["Reacher-2joints-v0"] = 100
+    (project / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    run(project, "cdpc.stage", "expert_target", "Reacher-2joints-v0")
+    assert json.loads((project / "metrics" / "experts" / "Reacher-2joints-v0.json").read_text())["steps"] == 100
+
+    # what the baseline and the sweep build on, for one task and seed
+    for stage in (("expert_source", "Reacher-obsreward-v0"), ("expert_target", "Reacher-3joints-v0"),
+                  ("data_target", "Reacher-3joints-v0"), ("data_source", "Reacher-obsreward-v0")):
+        run(project, "cdpc.stage", *stage)
+    run(project, "cdpc.study", "inputs", TASK)
+    run(project, "cdpc.stage", "models", f"{TASK}/0")
+    run(project, "cdpc.stage", "decoder", f"{TASK}/0/cdpc")
+
+    # the baseline: its results where every figure finds them, its method in the table
+    run(project, "cdpc.stage", "bc_all", f"{TASK}/0")
+    metrics = json.loads((project / "metrics" / "cdpc" / TASK / "seed0" / "bc_all.json").read_text())
+    assert list(metrics["methods"]) == ["bc_all"] and metrics["episodes"] == 1
+    assert (project / "data" / "cdpc" / TASK / "seed0" / "bc_all" / "bc_all.pt").is_file()
+    assert "'bc_all'" in run(project, "cdpc.methods")  # its row: the figures and results.STAGES read it
+
+    # the figure
+    run(project, "cdpc.stage", "fig_bc_all", TASK)
+    assert (project / "figures" / "extending" / f"{TASK}.png").stat().st_size > 1000
+
+    # the sweep: both conditions, then its aggregate
+    for value in ("4", "8"):
+        run(project, "cdpc.stage", "sweep_planner", f"planner_samples/{TASK}/0/{value}")
+    run(project, "cdpc.stage", "sweep_figures", "planner_samples")
+    summary = json.loads((project / "metrics" / "sweeps" / "planner_samples.json").read_text())
+    assert summary["key"] == "mpc.samples"
