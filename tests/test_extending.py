@@ -20,7 +20,7 @@ from conftest import ROOT
 
 DOC = ROOT / "docs" / "extending.md"
 BLOCK = re.compile(r"^(`{3,})\w+ \{([^}]*)\}\n(.*?)^\1$", re.M | re.S)
-ATTRIBUTE = re.compile(r'(\w+)(?:="([^"]*)")?')
+ATTRIBUTE = re.compile(r"""(\w+)(?:=(?:"([^"]*)"|'([^']*)'))?""")
 TASK = "reacher-3joints"
 # the smoke profile, smaller still where nothing here needs more
 TINY = {"experts": {"eval_every": 100, "checkpoint_every": 100, "eval_episodes": 1,
@@ -29,7 +29,7 @@ TINY = {"experts": {"eval_every": 100, "checkpoint_every": 100, "eval_episodes":
 
 
 def doc_blocks() -> list[tuple[dict, str]]:
-    return [({name: value for name, value in ATTRIBUTE.findall(header)}, text)
+    return [({name: double or single for name, double, single in ATTRIBUTE.findall(header)}, text)
             for _, header, text in BLOCK.findall(DOC.read_text())]
 
 
@@ -81,7 +81,7 @@ def test_the_worked_examples_run(project_copy):
     # the pair: the new task is the study's, and its target expert trains
     params = yaml.safe_load((project / "params.yaml").read_text())
     assert "reacher-2joints" in params["study"]["tasks"]
-    params["experts"]["target_steps"]["Reacher-2joints-v0"] = 100
+    params["experts"]["target_steps"]["Reacher-2joints-v0"] = 100  # the page's 40000, at smoke scale
     (project / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     run(project, "cdpc.stage", "expert_target", "Reacher-2joints-v0")
     assert json.loads((project / "metrics" / "experts" / "Reacher-2joints-v0.json").read_text())["steps"] == 100
@@ -106,7 +106,7 @@ def test_the_worked_examples_run(project_copy):
     assert (project / "figures" / "extending" / f"{TASK}.png").stat().st_size > 1000
 
     # the sweep: both conditions, then its aggregate
-    for value in ("4", "8"):
+    for value in ("10", "25"):
         run(project, "cdpc.stage", "sweep_planner", f"planner_samples/{TASK}/0/{value}")
     run(project, "cdpc.stage", "sweep_figures", "planner_samples")
     summary = json.loads((project / "metrics" / "sweeps" / "planner_samples.json").read_text())
