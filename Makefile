@@ -37,9 +37,14 @@ repro: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest -n 2 --maxschedchunk 1
 
-## JupyterLab with the project kernel; notebooks/*.py open as notebooks through jupytext.
+## JupyterLab with the project kernel; notebooks/*.py open as notebooks through jupytext
+## (notebooks/jupytext.toml: saves write back the same script). LAB_ARGS: extra arguments,
+## e.g. make lab LAB_ARGS="--port 8899 --ip 127.0.0.1 --no-browser". As root (a container),
+## with --allow-root, which JupyterLab otherwise asks for.
+LAB_ARGS ?=
+LAB_ROOT := $(if $(filter 0,$(shell id -u)),--allow-root)
 lab: $(STAMP)
-	$(BIN)/jupyter lab notebooks/
+	$(BIN)/jupyter lab notebooks/ $(LAB_ROOT) $(LAB_ARGS)
 
 ## Run the pipeline as a DVC experiment with a profile's overrides.
 smoke: $(STAMP)

@@ -445,6 +445,11 @@ class SweepParams:
     episodes: int = param(integer(1), "validation episodes per seed and value (never the evaluation's)")
 
 
+def section_summary(section) -> str:
+    """The first line of a section's description: a dataclass's docstring, a NamedEntries' doc."""
+    return (section.doc if isinstance(section, NamedEntries) else section.__doc__).splitlines()[0]
+
+
 @dataclass(frozen=True)
 class NamedEntries:
     """A section of entries under names the user chooses, each validated by `entry` (params `sweeps`).
@@ -455,10 +460,6 @@ class NamedEntries:
 
     entry: type
     doc: str
-
-    @property
-    def __doc__(self) -> str:  # the first line names the section in "missing section" errors
-        return self.doc
 
 
 SWEEPS = NamedEntries(SweepParams, "Sweeps on validation episodes (stages sweep_<name>@TASK-SEED-VALUE, "
@@ -732,7 +733,7 @@ def parse(raw: Any, source: str = "params.yaml") -> Params:
     parsed = {}
     for name, cls in SECTIONS.items():
         if name not in raw:
-            raise ParamsError(f"{source}: missing section {name!r} ({cls.__doc__.splitlines()[0]})")
+            raise ParamsError(f"{source}: missing section {name!r} ({section_summary(cls)})")
         parsed[name] = _parse_any(cls, raw[name], name, source)
     params = Params(**parsed)
     _check_consistency(params, source)
@@ -876,6 +877,14 @@ def validate_section(section: str, values: dict, partial: bool = False) -> Any:
     return parsed
 
 
+def validate_parts(**sections: dict) -> SimpleNamespace:
+    """Validate the parts of several sections a notebook receives, e.g. data={"max_episode_steps": 0}.
+
+    Returns one namespace of the given keys per section (`validate_section(..., partial=True)`).
+    """
+    return SimpleNamespace(**{name: validate_section(name, values, partial=True) for name, values in sections.items()})
+
+
 def validate_study(tasks: list[str], seeds: list[int]) -> StudyParams:
     """Check that the notebook's tasks and seeds are ones the study allows (as `study` would)."""
     return validate_section("study", {"tasks": task_envs(tasks), "seeds": seeds})
@@ -902,6 +911,17 @@ def target_env_id(key: str) -> str:
     return _env_id(key, "target", TARGET_ENVS)
 
 
+def exit_code(command: Callable[[], Any], *errors: type[Exception]) -> int:
+    """Run a command-line entry point: its exit code, 0 when it returns none; a ParamsError (or
+    one of `errors`) is one line on stderr and exit code 2, never a traceback."""
+    try:
+        result = command()
+    except (ParamsError, *errors) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    return result if isinstance(result, int) else 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m cdpc.config", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -909,13 +929,12 @@ def main(argv: list[str] | None = None) -> int:
     check.add_argument("path", nargs="?", default="params.yaml")
     check.add_argument("--profile", default=None)
     args = parser.parse_args(argv)
-    try:
+
+    def check_params() -> None:
         load(args.path, args.profile)
-    except ParamsError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    print(f"{args.path}: ok" + (f" (profile {args.profile})" if args.profile else ""))
-    return 0
+        print(f"{args.path}: ok" + (f" (profile {args.profile})" if args.profile else ""))
+
+    return exit_code(check_params)
 
 
 if __name__ == "__main__":

@@ -39,7 +39,7 @@ from cdpc.config import DCC_FORMS, DecoderParams
 from cdpc.data import PaddedEpisodes, PreferenceLabels, TargetDataset
 from cdpc.models import Normalizer, StateDecoder, StateEncoder
 from cdpc.returns import decoded_source_return
-from cdpc.resume import LOG_FILE, resume_or_start, write_log, write_state
+from cdpc.resume import LOG_FILE, checkpoint_file, checkpoint_steps, resume_or_start, write_log, write_state
 
 LOG_COLUMNS = ("iteration", "loss", "pref", "dcc", "rec", "batch_pref_accuracy")
 
@@ -121,12 +121,12 @@ def _run_settings(settings: DecoderParams, use_preferences: bool) -> dict:
 
 
 def checkpoint_path(out_dir: str | Path, iteration: int) -> Path:
-    return Path(out_dir) / "checkpoints" / f"decoder_{iteration:05d}.pt"
+    return checkpoint_file(out_dir, "decoder", iteration)
 
 
 def checkpoint_iterations(out_dir: str | Path) -> list[int]:
     """The iterations of the decoder checkpoints in `out_dir`, ascending (0 = untrained)."""
-    return sorted(int(p.stem.split("_")[1]) for p in (Path(out_dir) / "checkpoints").glob("decoder_*.pt"))
+    return checkpoint_steps(out_dir, "decoder")
 
 
 def train_decoder(dataset: TargetDataset, labels: PreferenceLabels, source: SourceSide, settings: DecoderParams,

@@ -16,7 +16,10 @@ What this module shows, exactly and by learning:
     swaps the treasure with the top-right corner.
   * `label_pairs` + `preference_consistent`: the preference loss of Eq. 2 tells the two
     apart, because the transpose reverses the order of trajectories that do and do not
-    collect the treasure.
+    collect the treasure. `preference_only_decoder`: the decoder preferences alone accept
+    but dynamics reject (every labelled order kept, DCC loss > 0), so both terms are needed.
+  * `transition_errors` / `trajectory_steps`: the DCC loss transition by transition, to
+    show where a decoder's dynamics agree with the source's.
   * `policy_dcc_loss`: the paper's policy form of the loss (Eq. 3) for φ_α and φ_β.
   * `train_tabular_decoders`: soft tabular decoders trained by gradient descent with the
     DCC loss alone, or with DCC + L_pref, from many random initialisations.
@@ -236,19 +239,24 @@ class Enumeration:
         return np.flatnonzero(self.losses == 0)
 
 
+def best_action_maps(world: GridWorld, decoders: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The DCC loss of each decoder [P, n] with its best of the 4! action bijections.
+
+    Returns (losses [P], action maps [P, 4]); of equally good maps, the first in
+    lexicographic order.
+    """
+    action_maps = all_permutations(N_ACTIONS)  # [24, 4]
+    cost = dcc_cost_table(world, decoders)  # [P, 4, 4]
+    per_map = cost[:, np.arange(N_ACTIONS)[None, :], action_maps].sum(-1)  # [P, 24]
+    best = per_map.argmin(1)
+    return per_map[np.arange(len(decoders)), best], action_maps[best]
+
+
 def enumerate_decoders(world: GridWorld, chunk: int = 40320) -> Enumeration:
     """The DCC loss of every decoder, each with the best of the 4! action bijections."""
     decoders = all_permutations(world.n_states)
-    action_maps = all_permutations(N_ACTIONS)  # [24, 4]
-    losses = np.empty(len(decoders), dtype=np.int64)
-    best = np.empty(len(decoders), dtype=np.int64)
-    rows = np.arange(N_ACTIONS)
-    for lo in range(0, len(decoders), chunk):
-        cost = dcc_cost_table(world, decoders[lo : lo + chunk])  # [p, 4, 4]
-        per_map = cost[:, rows[None, :], action_maps].sum(-1)  # [p, 24]
-        best[lo : lo + chunk] = per_map.argmin(1)
-        losses[lo : lo + chunk] = per_map.min(1)
-    return Enumeration(decoders, losses, action_maps[best])
+    parts = [best_action_maps(world, decoders[lo : lo + chunk]) for lo in range(0, len(decoders), chunk)]
+    return Enumeration(decoders, np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts]))
 
 
 def dcc_loss(world: GridWorld, decoder: np.ndarray, action_map: np.ndarray) -> int:
@@ -262,14 +270,74 @@ def dcc_loss(world: GridWorld, decoder: np.ndarray, action_map: np.ndarray) -> i
     return total
 
 
+def transition_errors(world: GridWorld, decoder: np.ndarray, action_map: np.ndarray) -> np.ndarray:
+    """‖T_src(φ⁻¹(s), ψ(a)) − φ⁻¹(T_tar(s, a))‖² of every target transition, [n, 4].
+
+    0 where the source, started from the decoded state and given the mapped action, lands
+    on the decoded next state; the DCC loss is the sum of this table.
+    """
+    stepped_in_source = world.transitions[decoder][:, action_map]  # [s, a]: T_src(φ⁻¹(s), ψ(a))
+    decoded_target_next = decoder[world.transitions]  # [s, a]: φ⁻¹(T_tar(s, a))
+    return world.squared_distances[stepped_in_source, decoded_target_next]
+
+
+def trajectory_steps(world: GridWorld, decoder: np.ndarray, action_map: np.ndarray,
+                     trajectory: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The target action and the DCC error of each step (s, s′) of a target trajectory.
+
+    A trajectory stores states only; where several actions make a step (two walls at a
+    corner), the one the decoder explains best is taken. Returns (actions, errors), each
+    [len(trajectory) − 1]; error 0 means the source dynamics can make the decoded step.
+    """
+    trajectory = np.asarray(trajectory)
+    here, there = trajectory[:-1], trajectory[1:]
+    makes_step = world.transitions[here] == there[:, None]  # [steps, 4]
+    if not makes_step.any(1).all():
+        t = int(np.flatnonzero(~makes_step.any(1))[0])
+        raise ValueError(f"not a trajectory of the grid: no action takes state {here[t]} to {there[t]} (step {t})")
+    errors = np.where(makes_step, transition_errors(world, decoder, action_map)[here], np.iinfo(np.int64).max)
+    actions = errors.argmin(1)
+    return actions, errors[np.arange(len(actions)), actions]
+
+
+def decoded_returns(world: GridWorld, decoders: np.ndarray, trajectories: list[np.ndarray]) -> np.ndarray:
+    """The source return of each trajectory decoded by each decoder: decoders [P, n] → [P, N]."""
+    states, lengths = pad(trajectories)
+    return world.returns(np.asarray(decoders)[:, states], lengths)
+
+
 def preference_consistent(world: GridWorld, decoders: np.ndarray, trajectories: list[np.ndarray], pairs: np.ndarray) -> np.ndarray:
     """Whether each decoder keeps the order of every labelled pair under the source reward.
 
     decoders [P, n] → bool [P]. This is what minimising Eq. 2 asks of a decoder.
     """
-    states, lengths = pad(trajectories)
-    decoded_returns = world.returns(decoders[:, states], lengths)  # [P, N]
-    return (decoded_returns[:, pairs[:, 0]] > decoded_returns[:, pairs[:, 1]]).all(axis=1)
+    returns = decoded_returns(world, decoders, trajectories)  # [P, N]
+    return (returns[:, pairs[:, 0]] > returns[:, pairs[:, 1]]).all(axis=1)
+
+
+def hard_preference_loss(world: GridWorld, decoder: np.ndarray, trajectories: list[np.ndarray], pairs: np.ndarray) -> float:
+    """Eq. 2 for one (hard) decoder: `preference_loss` of its decoded source returns."""
+    returns = torch.as_tensor(decoded_returns(world, decoder[None], trajectories), dtype=torch.float64)
+    return float(preference_loss(returns, pairs)[0])
+
+
+def preference_only_decoder(enumeration: Enumeration, consistent: np.ndarray) -> int:
+    """The decoder preferences alone would accept but dynamics reject: its index in `enumeration`.
+
+    consistent: `preference_consistent` of every enumerated decoder. Of those that keep
+    every labelled order and have a DCC loss above zero, the one with the smallest loss
+    (the first in lexicographic order on a tie): the most convincing impostor, which only
+    L_dcc can rule out.
+    """
+    candidates = np.flatnonzero(np.asarray(consistent, bool) & (enumeration.losses > 0))
+    if len(candidates) == 0:
+        raise ValueError("no decoder keeps every labelled order with a DCC loss above zero")
+    return int(candidates[np.argmin(enumeration.losses[candidates])])
+
+
+def random_decoder(world: GridWorld, seed: int) -> np.ndarray:
+    """A uniformly random decoder (permutation of the states), reproducible from `seed`."""
+    return np.random.default_rng(seed).permutation(world.n_states)
 
 
 # ------------------------------------------------------ the policy form (Eq. 3)
@@ -377,27 +445,27 @@ def marginal_loss(decoder_probs: torch.Tensor) -> torch.Tensor:
 def soft_returns(world: GridWorld, decoder_probs: torch.Tensor, states: np.ndarray, lengths: np.ndarray) -> torch.Tensor:
     """Expected source return of each decoded trajectory, [R, N], differentiable in P.
 
-    Each step is decoded independently from P; a two-state recursion (alive without /
-    with the treasure) handles "treasure once" and "the goal ends the episode" exactly,
-    so at a hard decoder this equals `GridWorld.returns` of the decoded states.
+    Each step is decoded independently from P. The goal pays at step t if it is decoded
+    there and at no step before (the episode ends at the goal); the treasure pays at t if
+    it is decoded there and neither it nor the goal at any step before (it pays once).
+    Both "at no step before" are products over the earlier steps, so the whole recursion
+    is two cumulative products. At a hard decoder this equals `GridWorld.returns` of the
+    decoded states. Padded steps decode to neither cell, so they change nothing.
     """
     probs = decoder_probs[:, torch.as_tensor(states), :]  # [R, N, T, n]
-    p_goal = probs[..., world.goal]
-    p_treasure = probs[..., world.treasure]
-    p_other = 1.0 - p_goal - p_treasure
     valid = torch.as_tensor(np.arange(states.shape[1])[None, :] < lengths[:, None], dtype=probs.dtype)
-    alive_without = torch.ones_like(p_goal[..., 0])
-    alive_with = torch.zeros_like(alive_without)
-    ret = torch.zeros_like(alive_without)
-    for t in range(states.shape[1]):
-        v = valid[:, t]
-        g, tr, o = p_goal[..., t], p_treasure[..., t], p_other[..., t]
-        ret = ret + v * ((alive_without + alive_with) * g * world.goal_reward + alive_without * tr * world.treasure_reward)
-        new_without = alive_without * o
-        new_with = alive_with * (o + tr) + alive_without * tr
-        alive_without = v * new_without + (1 - v) * alive_without
-        alive_with = v * new_with + (1 - v) * alive_with
-    return ret
+    p_goal = probs[..., world.goal] * valid
+    p_treasure = probs[..., world.treasure] * valid
+    alive = _product_before(1.0 - p_goal)  # no goal before t
+    alive_without_treasure = _product_before(1.0 - p_goal - p_treasure)  # neither before t
+    return (world.goal_reward * (alive * p_goal).sum(-1)
+            + world.treasure_reward * (alive_without_treasure * p_treasure).sum(-1))
+
+
+def _product_before(factors: torch.Tensor) -> torch.Tensor:
+    """Π_{u<t} factors[..., u] for every t (1 at t = 0): an exclusive cumulative product."""
+    inclusive = torch.cumprod(factors, dim=-1)
+    return torch.cat([torch.ones_like(inclusive[..., :1]), inclusive[..., :-1]], dim=-1)
 
 
 def preference_loss(returns: torch.Tensor, pairs: np.ndarray) -> torch.Tensor:

@@ -36,8 +36,6 @@ scores exactly the actions it is given (planners clamp their candidates before s
 
 from __future__ import annotations
 
-from typing import Callable
-
 import torch
 
 from cdpc.models import BCPolicy, EnsembleDynamics, MLPMap, StateDecoder
@@ -98,6 +96,7 @@ class Imagination:
         self.device, self.action_low, self.action_high = device, low, high
         self._bc = self.bc.inference(device)
         self._dynamics = self.dynamics.inference(device)
+        self._nominal_dynamics = self._dynamics.first(1)  # a candidate's nominal plan is member 0's
         self._decode = self.decoder.inference(device)  # time-major [T, B, d_tar] -> [T, B, d_src]
 
     @torch.no_grad()
@@ -125,7 +124,7 @@ class Imagination:
         """The noise-free closed-loop BC sequence [h, a] from `state` (clamped to the bounds)."""
         state = self._check_state(state)
         zero_noise = torch.zeros(self.horizon, 1, 1, self.action_dim, device=self.device)
-        actions, _ = self._rollout(state, zero_noise, closed_loop=True, members=1)
+        actions, _ = self._rollout(state, zero_noise, closed_loop=True, dynamics=self._nominal_dynamics)
         return actions[:, 0, 0]
 
     # ------------------------------------------------------------------ checks (once per call)
@@ -166,13 +165,13 @@ class Imagination:
     # ------------------------------------------------------------------ the computation
 
     def _rollout(self, state: torch.Tensor, inputs: torch.Tensor, closed_loop: bool,
-                 members: int | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+                 dynamics=None) -> tuple[torch.Tensor, torch.Tensor]:
         """Roll [h, M', rows, a] inputs (noise if closed_loop, else actions) from `state`.
 
-        Returns (actions [h, M', rows, a], states [h+1, M', rows, d]). members = 1 runs the
-        first member only (the nominal plan of one candidate, which is member 0's).
+        Returns (actions [h, M', rows, a], states [h+1, M', rows, d]) under `dynamics` (M'
+        members; default: the whole ensemble).
         """
-        dynamics = self._dynamics if members is None else self._dynamics.first(members)
+        dynamics = self._dynamics if dynamics is None else dynamics
         states = torch.empty(self.horizon + 1, dynamics.members, inputs.shape[2], self.state_dim, device=self.device)
         states[0] = state
         actions = torch.empty_like(inputs) if closed_loop else inputs

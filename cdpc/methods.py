@@ -112,7 +112,3 @@ def decoder_panels() -> dict[str, str]:
 def planner_method(planner: str) -> str:
     """The method name of CDPC with `planner` (params mpc): cdpc, cdpc_cem, cdpc_mppi."""
     return next(name for name, m in METHODS.items() if m.planner == planner)
-
-
-if __name__ == "__main__":  # python -m cdpc.methods: the method stages, in the summary's order
-    print(stages())

@@ -2,17 +2,18 @@
 
 Every figure function takes tidy data (pandas DataFrames or plain arrays computed by the
 method) and returns a matplotlib Figure, so a figure can be redrawn from the stored
-metrics alone. `save` writes PNG and PDF atomically.
+metrics alone. `show` is how a notebook ends a figure: it saves it (PNG and PDF,
+atomically, when given a path), shows it inline and closes it, so an executed notebook
+embeds each figure once and no stale figure reappears later.
+
+No backend is forced: in a notebook matplotlib uses the kernel's inline backend, in a
+plain process (tests, scripts) its headless default. Saved files do not depend on it.
 """
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
-
-import matplotlib
-
-matplotlib.use("Agg")  # headless: figures are files
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -62,11 +63,40 @@ def save(fig: plt.Figure, stem: str | os.PathLike) -> list[Path]:
     return written
 
 
+def show(fig: plt.Figure, stem: str | os.PathLike | None = None) -> None:
+    """Save `fig` at `stem` (.png and .pdf) when given, show it in the notebook, close it."""
+    if stem is not None:
+        save(fig, stem)
+    if _in_kernel():
+        from IPython.display import display
+
+        display(fig)
+    plt.close(fig)
+
+
+def _in_kernel() -> bool:
+    """True inside a Jupyter kernel (JupyterLab, papermill), where display() embeds an image."""
+    try:
+        from IPython import get_ipython
+    except ImportError:
+        return False
+    shell = get_ipython()
+    return shell is not None and getattr(shell, "kernel", None) is not None
+
+
 # ----------------------------------------------------------------- gridworld
 
 
-def draw_grid(ax, world, labels: list[str], path: np.ndarray | None = None, color: str = "#0072B2", title: str = "") -> None:
-    """A grid with a label in each cell, treasure and goal marked, and a path as arrows."""
+DECODING_COLORS = ["#0072B2", "#D55E00", "#CC79A7", "#56B4E9"]
+BROKEN_STEP_COLOR = "#CC0000"
+
+
+def draw_grid(ax, world, labels: list[str], path: np.ndarray | None = None, color: str = "#0072B2", title: str = "",
+              broken: np.ndarray | None = None) -> None:
+    """A grid with a label in each cell, treasure and goal marked, and a path as arrows.
+
+    `broken` (bool per step of `path`) draws the steps the dynamics cannot make dashed red.
+    """
     n = world.size
     for s in range(world.n_states):
         r, c = world.cells[s]
@@ -80,10 +110,14 @@ def draw_grid(ax, world, labels: list[str], path: np.ndarray | None = None, colo
     ax.text(gc + 0.5, n - 1 - gr + 0.1, "goal +1", ha="center", fontsize=7, color="#006b4e")
     ax.text(0.3, n - 1 + 0.1, "start", ha="center", fontsize=7, color="#444444")
     if path is not None:
+        broken = np.zeros(max(len(path) - 1, 0), bool) if broken is None else np.asarray(broken, bool)
         # Right of and below the centre, so vertical arrows miss the labels.
         centres = [(world.cells[s][1] + 0.7, n - 1 - world.cells[s][0] + 0.42) for s in path]
-        for (x0, y0), (x1, y1) in zip(centres[:-1], centres[1:]):
-            ax.add_patch(FancyArrowPatch((x0, y0), (x1, y1), arrowstyle="-|>", mutation_scale=14, lw=2.2, color=color, shrinkA=9, shrinkB=9))
+        ax.plot(*centres[0], "o", color=color, ms=6)  # where the path starts
+        for (x0, y0), (x1, y1), bad in zip(centres[:-1], centres[1:], broken):
+            style = {"color": BROKEN_STEP_COLOR, "linestyle": "--"} if bad else {"color": color}
+            ax.add_patch(FancyArrowPatch((x0, y0), (x1, y1), arrowstyle="-|>", mutation_scale=14, lw=2.2, shrinkA=9, shrinkB=9,
+                                         **style))
     ax.set_xlim(0, n)
     ax.set_ylim(0, n)
     ax.set_aspect("equal")
@@ -91,19 +125,36 @@ def draw_grid(ax, world, labels: list[str], path: np.ndarray | None = None, colo
     ax.set_title(title)
 
 
-def plot_cii_example(world, trajectory: np.ndarray, decoded: list[tuple[str, np.ndarray, float]]) -> plt.Figure:
-    """Fig. 1: a target trajectory τ and its decodings by φ_α and φ_β, with their returns."""
-    fig, axes = plt.subplots(1, 1 + len(decoded), figsize=(3.3 * (1 + len(decoded)), 3.6))
+def plot_decodings(world, rows: list[tuple[np.ndarray, str, list[tuple]]], title: str = "") -> plt.Figure:
+    """Target trajectories and their decodings, one row each.
+
+    rows: (target trajectory, its panel title, decoded panels), each decoded panel
+    (title, decoded states, broken steps or None, colour or None). The target panels use
+    the binary labels, the decoded ones the source's decimal labels; a dot marks where a
+    path starts, and broken steps (the source cannot make them) are dashed red.
+    """
+    columns = 1 + max(len(panels) for _, _, panels in rows)
+    fig, axes = plt.subplots(len(rows), columns, figsize=(3.3 * columns, 3.6 * len(rows)), squeeze=False)
     target_labels = [world.binary_label(s) for s in range(world.n_states)]
     source_labels = [world.decimal_label(s) for s in range(world.n_states)]
-    draw_grid(axes[0], world, target_labels, trajectory, color="#444444", title="target domain (binary): τ")
-    colors = ["#0072B2", "#D55E00", "#CC79A7"]
-    for ax, (name, states, ret), color in zip(axes[1:], decoded, colors):
-        draw_grid(ax, world, source_labels, states, color=color, title=f"source (decimal): {name}⁻¹(τ)\nreturn = {ret:g}")
-    # the transition form of the loss; with an optimal π_src's action (Eq. 3) φ_α would not be at zero
-    fig.suptitle("Both decoders have zero dynamics-cycle loss (transition form, best action map);\n"
-                 "only the returns of the decoded trajectories, i.e. preferences, tell them apart", y=1.06)
+    for row_axes, (trajectory, target_title, panels) in zip(axes, rows):
+        draw_grid(row_axes[0], world, target_labels, trajectory, color="#444444", title=target_title)
+        for ax, (name, states, broken, color), default in zip(row_axes[1:], panels, DECODING_COLORS):
+            draw_grid(ax, world, source_labels, states, color=color or default, title=name, broken=broken)
+        for ax in row_axes[1 + len(panels):]:
+            ax.axis("off")
+    if title:
+        fig.suptitle(title, y=0.92 + 0.14 / len(rows))
     return fig
+
+
+def plot_cii_example(world, trajectory: np.ndarray, decoded: list[tuple[str, np.ndarray, float]]) -> plt.Figure:
+    """Fig. 1: a target trajectory τ and its decodings by φ_α and φ_β, with their returns."""
+    decodings = [(f"source (decimal): {name}⁻¹(τ)\nreturn = {ret:g}", states, None, None) for name, states, ret in decoded]
+    # the transition form of the loss; with an optimal π_src's action (Eq. 3) φ_α would not be at zero
+    return plot_decodings(world, [(trajectory, "target domain (binary): τ", decodings)],
+                          title="Both decoders have zero dynamics-cycle loss (transition form, best action map);\n"
+                                "only the returns of the decoded trajectories, i.e. preferences, tell them apart")
 
 
 def plot_dcc_enumeration(losses: np.ndarray, n_zero: int, n_consistent: int, n_preference_consistent_all: int) -> plt.Figure:
@@ -154,6 +205,35 @@ def plot_recovery(runs: pd.DataFrame) -> plt.Figure:
     ax.set_xlabel("share of random initialisations")
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.25), ncol=3, fontsize=8)
     ax.set_title("learned tabular decoders: which correspondence they find")
+    fig.tight_layout()
+    return fig
+
+
+def plot_gridworld_training(training: pd.DataFrame, anneal_end: float, at_truth: dict[str, float] | None = None) -> plt.Figure:
+    """The learned decoders' training loss per step: median and interquartile range over runs.
+
+    training: step, and per method M the columns M (median), M_q25, M_q75. anneal_end: the
+    step where the entropy bonus reaches 0 (shaded before). at_truth: per method the loss
+    of the true correspondence (drawn dotted), where a run that finds it ends.
+    """
+    methods = [c for c in training.columns if c != "step" and not c.endswith(("_q25", "_q75"))]
+    fig, ax = plt.subplots(figsize=(6.2, 3.4))
+    ax.axvspan(training["step"].min(), anneal_end, color="#EEEEEE", lw=0)
+    ax.text(anneal_end / 2, 0.03, "entropy bonus on, annealed to 0", transform=ax.get_xaxis_transform(),
+            ha="center", va="bottom", fontsize=8, color="#666666")
+    for method in methods:
+        color = PALETTE.get(method)
+        ax.plot(training["step"], training[method], color=color, lw=1.6, label=f"{method} (median)")
+        if f"{method}_q25" in training:
+            ax.fill_between(training["step"], training[f"{method}_q25"], training[f"{method}_q75"], color=color, alpha=0.2, lw=0)
+        if at_truth and method in at_truth:
+            ax.axhline(at_truth[method], color=color, ls=":", lw=1.2, label=f"{method} at the truth: {at_truth[method]:.3g}")
+    ax.set_yscale("symlog", linthresh=1e-2)
+    ax.set_ylim(bottom=0)
+    ax.set_xlabel("gradient step")
+    ax.set_ylabel("training loss\n(without the entropy bonus)")
+    ax.set_title("learned tabular decoders: loss over training (band: middle half of the runs)", fontsize=10)
+    ax.legend(fontsize=8, loc="center right")
     fig.tight_layout()
     return fig
 

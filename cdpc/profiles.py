@@ -112,15 +112,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", nargs="+", type=int, metavar="SEED", help="only these learning seeds")
     args, extra = parser.parse_known_args(argv)
     root = project_root()
-    try:
+
+    def launch() -> int:
         command = dvc_command(root, args.profile, extra, args.tasks, args.seeds)
-    except config.ParamsError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    print("$ dvc", shlex.join(command[3:]), flush=True)
-    if args.dry_run:
-        return 0
-    return subprocess.run(command, cwd=root).returncode
+        print("$ dvc", shlex.join(command[3:]), flush=True)
+        return 0 if args.dry_run else subprocess.run(command, cwd=root).returncode
+
+    return config.exit_code(launch)
 
 
 if __name__ == "__main__":

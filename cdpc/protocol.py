@@ -23,10 +23,11 @@ from typing import Callable, Iterable
 import numpy as np
 import pandas as pd
 
-from cdpc import data as datasets, evaluate
+from cdpc import config, data as datasets, evaluate
 from cdpc.envs import make_env, pair
 from cdpc.models import BCPolicy, EnsembleDynamics
 from cdpc.mpc import CrossDomainMPC, cross_domain_agent
+from cdpc.paths import project_root
 from cdpc.study import TaskFiles
 
 
@@ -50,6 +51,22 @@ class Protocol:
         # the learner's view of D_tar (no rewards) and the held-out labels, for the accuracy
         self.episodes = datasets.PaddedEpisodes(datasets.load_learner_dataset(files.target_dataset))
         self.heldout = datasets.PreferenceLabels.load(files.preferences).heldout_pairs()
+
+    @classmethod
+    def from_parameters(cls, task: str, seed: int, *, mpc, evaluation, gamma: float,
+                        max_episode_steps: int = 0) -> "Protocol":
+        """The protocol of a notebook's parameters cell, every value checked before anything loads.
+
+        mpc, evaluation: the sections as the cell writes them (dicts, checked whole), or already
+        checked (a sweep's planner condition, a part of `evaluation`). A bad value raises
+        config.ParamsError naming its key.
+        """
+        planner = config.validate_section("mpc", mpc) if isinstance(mpc, dict) else mpc
+        evaluation = config.validate_section("evaluation", evaluation) if isinstance(evaluation, dict) else evaluation
+        config.validate_parts(decoder={"gamma": gamma}, data={"max_episode_steps": max_episode_steps})
+        config.validate_run(task, seed)
+        return cls(TaskFiles(project_root(), task), seed, planner=planner, evaluation=evaluation, gamma=gamma,
+                   max_episode_steps=max_episode_steps)
 
     def agent(self, decoder, planner: str = "random_shooting") -> CrossDomainMPC:
         """The cross-domain planner with `decoder` (any target→source state decoder)."""

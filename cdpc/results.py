@@ -15,6 +15,7 @@ name is the key of its row in all three files and in `cdpc.methods.METHODS`.
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -88,19 +89,18 @@ class StageResults:
             raise ValueError(f"stage {self.stage} {'has' if self.curve_path else 'has no'} validation curve")
         metrics = {"task": self.files.task, "seed": self.seed, "episodes": int(episodes), **numbers,
                    "methods": method_metrics(returns, **(per_method or {}))}
-        self.files.metrics(self.seed).mkdir(parents=True, exist_ok=True)
-        write_text(self.returns_path, returns_table(returns).to_csv(index=False))
+        written = StageResults(self.files.outputs, self.seed, self.stage)  # scratch/ outside a stage
+        written.files.metrics(self.seed).mkdir(parents=True, exist_ok=True)
+        write_text(written.returns_path, returns_table(returns).to_csv(index=False))
         if curve is not None:
-            write_text(self.curve_path, curve.to_csv(index=False))
-        write_json(self.metrics_path, metrics)
+            write_text(written.curve_path, curve.to_csv(index=False))
+        write_json(written.metrics_path, metrics)
         return metrics
 
     def exists(self) -> bool:
         return self.metrics_path.exists()
 
     def read_metrics(self) -> dict:
-        import json
-
         return json.loads(self.metrics_path.read_text())
 
     def read_returns(self) -> pd.DataFrame:

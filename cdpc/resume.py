@@ -29,6 +29,18 @@ from cdpc.io import DIGEST_SUFFIX, CorruptFileError, atomic_path, load_torch, ve
 STATE_FILE = "training_state.pt"
 LOG_FILE = "training_log.csv"
 STATE_FORMAT = "cdpc-training-state/1"  # a state of another format (or none) is not resumed
+CHECKPOINTS = "checkpoints"  # the folder of a run's checkpoints, inside its out_dir
+
+
+def checkpoint_file(out_dir: str | Path, name: str, step: int, digits: int = 5) -> Path:
+    """out_dir/checkpoints/<name>_<step>.pt, the step zero-padded to `digits`: what a loop saves at `step`."""
+    return Path(out_dir) / CHECKPOINTS / f"{name}_{int(step):0{digits}d}.pt"
+
+
+def checkpoint_steps(out_dir: str | Path, name: str) -> list[int]:
+    """The steps of the checkpoints of `name` in out_dir, ascending (0 = untrained, where saved)."""
+    tails = (path.stem[len(name) + 1:] for path in (Path(out_dir) / CHECKPOINTS).glob(f"{name}_*.pt"))
+    return sorted(int(tail) for tail in tails if tail.isdigit())
 
 
 def _plain(run_id: dict) -> dict:

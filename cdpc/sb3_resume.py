@@ -114,15 +114,18 @@ def read_manifest(folder: Path, manifest_file: str, keys: tuple[str, ...], hint:
     return manifest
 
 
-def _verified(folder: Path, manifest_file: str, name: str, hint: str) -> Path:
+def _verified(folder: Path, manifest_file: str, name: str, hint: str, read: bool = False) -> Path | bytes:
+    """The path of a checkpoint file named in the manifest (or, read=True, its bytes), hash-checked."""
     path = folder / name
     if not path.is_file():
         raise RuntimeError(f"checkpoint file {path} named in {folder / manifest_file} is missing. {hint}")
     try:
+        if read:
+            return read_bytes_verified(path)
         verify_file(path)
+        return path
     except CorruptFileError as err:
         raise RuntimeError(f"{err}. {hint}") from err
-    return path
 
 
 # --------------------------------------------------------------------------- SAC: model + replay buffer
@@ -270,11 +273,11 @@ def read_ppo_checkpoint(folder: Path, manifest_file: str, hint: str) -> dict | N
     manifest = read_manifest(folder, manifest_file, PPO_KEYS, hint)
     if manifest is None:
         return None
-    path = _verified(folder, manifest_file, manifest["state_file"], hint)
+    state_bytes = _verified(folder, manifest_file, manifest["state_file"], hint, read=True)
     try:
-        manifest["extra"] = pickle.loads(read_bytes_verified(path))
+        manifest["extra"] = pickle.loads(state_bytes)
     except (pickle.UnpicklingError, EOFError, TypeError) as err:
-        raise RuntimeError(f"corrupt checkpoint state {path}: {err!r}. {hint}") from err
+        raise RuntimeError(f"corrupt checkpoint state {folder / manifest['state_file']}: {err!r}. {hint}") from err
     return manifest
 
 

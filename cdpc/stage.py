@@ -40,7 +40,7 @@ import yaml
 
 from cdpc import config
 from cdpc.io import remove_temp_files
-from cdpc.paths import project_root
+from cdpc.paths import STAGE_ENV, in_stage, project_root
 from cdpc.study import condition_name
 
 KERNEL = "cdpc"
@@ -298,6 +298,73 @@ def stage_outputs(root: Path, address: str) -> list[Path]:
         raise StageError(f"dvc.yaml: cannot read the outputs of stage {address!r}: {err}") from err
 
 
+class MissingInputError(StageError):
+    """A notebook run by hand whose inputs no stage has made yet."""
+
+
+SMOKE_HINT = "or `make smoke` for tiny inputs of every stage in minutes"
+
+
+def check_inputs(name: str, item: str | None = None, root: Path | None = None) -> None:
+    """Stop a notebook run by hand whose inputs are missing, in one line: the first missing
+    input, the `dvc repro` target that makes it, its rough time on the default profile
+    (dvc.yaml's `meta: default_minutes` of each stage still to run), and the smoke way.
+
+    A pipeline stage skips the check: DVC has made its deps before it runs.
+    """
+    if in_stage():
+        return
+    _one_line_errors_in_notebook()
+    from dvc.repo import Repo
+    from dvc.scm import NoSCM
+
+    root = project_root() if root is None else Path(root)
+    address = dvc_address(name, item)
+    with Repo(str(root), scm=NoSCM(str(root)), uninitialized=True) as repo:
+        try:
+            (stage,) = repo.stage.collect(f"{root / 'dvc.yaml'}:{address}")
+        except Exception as err:
+            raise StageError(f"dvc.yaml has no stage {address!r} (stage {name}, item {item})") from err
+        missing = [dep for dep in stage.deps if not Path(dep.fs_path).exists()]
+        if not missing:
+            return
+        graph = repo.index.graph  # the whole pipeline, only now: an edge runs from a stage to one it depends on
+        path = Path(missing[0].fs_path)
+        maker = next((stage for stage in graph
+                      if any(path == Path(out.fs_path) or Path(out.fs_path) in path.parents for out in stage.outs)),
+                     None)
+        if maker is None:
+            raise MissingInputError(f"missing input {path.relative_to(root)}, which no stage of dvc.yaml makes")
+        upstream, todo = {maker}, [maker]
+        while todo:
+            for dependency in graph.successors(todo.pop()):
+                if dependency not in upstream:
+                    upstream.add(dependency)
+                    todo.append(dependency)
+        to_run = [stage for stage in upstream if any(not Path(out.fs_path).exists() for out in stage.outs)]
+    minutes = sum((stage.meta or {}).get("default_minutes", 0) for stage in to_run)
+    raise MissingInputError(
+        f"missing input {path.relative_to(root)}: `dvc repro {maker.name}` makes it "
+        f"(about {max(1, round(minutes))} min on the default profile, {len(to_run)} stage(s)), {SMOKE_HINT}")
+
+
+def _one_line_errors_in_notebook() -> None:
+    """In a notebook run by hand, show cdpc's own errors (a bad parameter, a missing input) as
+    their one line instead of a traceback; the cell still fails, so Run All stops there."""
+    try:
+        from IPython import get_ipython
+    except ImportError:
+        return
+    shell = get_ipython()
+    if shell is None:
+        return
+
+    def one_line(shell, kind, error, traceback, tb_offset=None):
+        print(f"{kind.__name__}: {error}", file=sys.stderr)
+
+    shell.set_custom_exc((config.ParamsError, StageError), one_line)
+
+
 class GuardedOutputs:
     """A stage's outputs, replaced only by a successful run.
 
@@ -501,7 +568,9 @@ def run(name: str, item: str | None = None, root: Path | None = None, profile: s
         try:
             outputs.begin()
             executed.parent.mkdir(parents=True, exist_ok=True)
-            process = subprocess.Popen(child, cwd=root, start_new_session=True, preexec_fn=_die_with_parent)
+            # STAGE_ENV: the notebook writes the project's results, not scratch/ (cdpc.paths)
+            process = subprocess.Popen(child, cwd=root, start_new_session=True, preexec_fn=_die_with_parent,
+                                       env={**os.environ, STAGE_ENV: address})
             returncode = process.wait()
         except BaseException as err:
             if process is not None:
@@ -535,12 +604,7 @@ def main(argv: list[str] | None = None) -> int:
                              "or sweep/task/seed/value)")
     parser.add_argument("--profile", default=None, help="apply profiles/<name>.yaml on top of params.yaml")
     args = parser.parse_args(argv)
-    try:
-        run(args.stage, args.item, profile=args.profile)
-    except (config.ParamsError, StageError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    return 0
+    return config.exit_code(lambda: run(args.stage, args.item, profile=args.profile), StageError)
 
 
 if __name__ == "__main__":

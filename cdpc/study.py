@@ -20,7 +20,9 @@ Every stage of a task reads its inputs from data/tasks/<task>, so its DVC deps a
 task's files only: `dvc repro evaluate@reacher-3joints-0` trains that task's two experts and
 no other, and new data for another task never marks this one's results stale.
 
-One object names all of it, so notebooks never assemble paths by hand.
+One object names all of it, so notebooks never assemble paths by hand. A notebook reads
+through `files` and writes through `files.outputs`: the same layout, rooted where this
+process may write (the project in a pipeline stage, scratch/ when run by hand: cdpc.paths).
 
     python -m cdpc.study inputs TASK    # the cmd of stage task_inputs@TASK
 """
@@ -35,6 +37,7 @@ from pathlib import Path
 
 from cdpc.envs.pairs import PAIR_ENV_IDS, env_key
 from cdpc.io import DIGEST_SUFFIX, remove_temp_files
+from cdpc.paths import output_root
 
 
 @dataclass(frozen=True)
@@ -46,6 +49,11 @@ class TaskFiles:
         if self.task not in PAIR_ENV_IDS:
             raise ValueError(f"unknown task {self.task!r}; known tasks: {', '.join(PAIR_ENV_IDS)}")
         object.__setattr__(self, "root", Path(self.root))
+
+    @property
+    def outputs(self) -> "TaskFiles":
+        """The same files where this process writes: the project in a stage, else its scratch/."""
+        return TaskFiles(output_root(self.root), self.task)
 
     @property
     def source_env(self) -> str:
@@ -121,6 +129,11 @@ class SweepFiles:
     root: Path
     sweep: str
 
+    @property
+    def outputs(self) -> "SweepFiles":
+        """The same files where this process writes (see TaskFiles.outputs)."""
+        return SweepFiles(output_root(self.root), self.sweep)
+
     def condition(self, task: str, seed: int, value) -> Path:
         return self.root / "metrics" / "sweeps" / self.sweep / task / f"seed{seed}" / f"{condition_name(value)}.json"
 
@@ -170,15 +183,14 @@ def main(argv: list[str] | None = None) -> int:
         print("usage: python -m cdpc.study inputs TASK", file=sys.stderr)
         return 2
     root = project_root()
-    try:
+
+    def assemble() -> None:
         params = config.load(root / "params.yaml")
         if argv[1] not in params.study.tasks:
             raise config.ParamsError(f"task {argv[1]!r} is not in study.tasks ({', '.join(params.study.tasks)})")
         assemble_inputs(TaskFiles(root, argv[1]))
-    except (config.ParamsError, FileNotFoundError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    return 0
+
+    return config.exit_code(assemble, FileNotFoundError)
 
 
 if __name__ == "__main__":

@@ -40,6 +40,11 @@ episodes = 20  # evaluation.episodes: the evaluation episodes of every method
 max_episode_steps = 0
 
 # %%
+from cdpc.stage import check_inputs
+
+check_inputs("baselines", f"{task}/{seed}")  # by hand: a missing input names the `dvc repro` target that makes it
+
+# %%
 import numpy as np
 import pandas as pd
 from IPython.display import display
@@ -54,13 +59,12 @@ from cdpc.study import TaskFiles
 from cdpc.threads import torch_threads
 
 settings = config.validate_section("baselines", baselines)
-sac_settings = config.validate_section("experts", {"sac": sac}, partial=True).sac
-config.validate_section("evaluation", {"episodes": episodes}, partial=True)
-config.validate_section("data", {"max_episode_steps": max_episode_steps}, partial=True)
+sac_settings = config.validate_parts(experts={"sac": sac}, evaluation={"episodes": episodes},
+                                     data={"max_episode_steps": max_episode_steps}).experts.sac
 config.validate_run(task, seed)
 files = TaskFiles(project_root(), task)
 domains = pair(task)
-out = files.run(seed) / "baselines"
+out = files.outputs.run(seed) / "baselines"
 out.mkdir(parents=True, exist_ok=True)
 plots.apply_style()
 

@@ -37,40 +37,39 @@ evaluation = {"episodes": 20, "validation_episodes": 5, "planners": ["random_sho
 max_episode_steps = 0
 
 # %%
+from cdpc.stage import check_inputs
+
+check_inputs("cat_tr", f"{task}/{seed}")  # by hand: a missing input names the `dvc repro` target that makes it
+
+# %%
 import pandas as pd
 from IPython.display import display
 
-from cdpc import config, data as datasets, evaluate, plots
+from cdpc import config, data as datasets, plots
 from cdpc.baselines.cat_tr import cat_policy, checkpoint_iterations, checkpoint_path, train_cat
 from cdpc.models import MLPMap
-from cdpc.paths import project_root
 from cdpc.results import StageResults, method_metrics
 from cdpc.protocol import Protocol
-from cdpc.study import TaskFiles
 from cdpc.threads import torch_threads
 
 settings = config.validate_section("cat_tr", cat_tr)
-planner_settings = config.validate_section("mpc", mpc)
-eval_settings = config.validate_section("evaluation", evaluation)
-config.validate_section("decoder", {"gamma": gamma}, partial=True)
-config.validate_section("data", {"max_episode_steps": max_episode_steps}, partial=True)
-config.validate_run(task, seed)
-files = TaskFiles(project_root(), task)
-protocol = Protocol(files, seed, planner=planner_settings, evaluation=eval_settings, gamma=gamma,
-                    max_episode_steps=max_episode_steps)
+protocol = Protocol.from_parameters(task, seed, mpc=mpc, evaluation=evaluation, gamma=gamma,
+                                    max_episode_steps=max_episode_steps)
+files = protocol.files
 plots.apply_style()
 
 # %% [markdown]
 # ## PPO through the correspondences (or resume)
 
 # %%
-out = files.run(seed) / "cat_tr"
+out = files.outputs.run(seed) / "cat_tr"
 source_states = datasets.load_source_dataset(files.source_dataset).observations  # G's output statistics
 result = train_cat(protocol.domains.target_id, files.source_expert, settings, seed=seed, out_dir=out,
                    max_episode_steps=max_episode_steps, source_states=source_states)
 rollouts = pd.DataFrame({"step": result.log["timesteps"], "return_mean": result.log["window_return_mean"],
                          "return_std": 0.0})  # SB3's window: the last 100 training episodes
 fig = plots.plot_learning_curve(rollouts, f"{task}: CAT-TR training episodes (seed {seed}, with exploration)")
+plots.show(fig)
 print(f"target interactions: {result.interactions}")
 
 # %% [markdown]
@@ -87,6 +86,6 @@ display(pd.DataFrame(method_metrics(returns)).T, curve)
 
 # %%
 StageResults(files, seed, "cat_tr").write(
-    returns, episodes=eval_settings.episodes, curve=curve, target_interactions=int(result.interactions),
+    returns, episodes=protocol.evaluation.episodes, curve=curve, target_interactions=int(result.interactions),
     per_method={"preference_accuracy": {"cat_tr": accuracy, "mpc_cat_tr": accuracy},
                 "target_interactions": {"cat_tr": int(result.interactions)}})

@@ -28,6 +28,11 @@ task = "reacher-3joints"
 seeds = [0, 1, 2]
 
 # %%
+from cdpc.stage import check_inputs
+
+check_inputs("cdpc_figures", task)  # by hand: a missing input names the `dvc repro` target that makes it
+
+# %%
 import numpy as np
 import pandas as pd
 from IPython.display import display
@@ -108,8 +113,8 @@ validation_episodes = per_seed[seeds[0]]["evaluate"]["validation_episodes"]
 episodes = per_seed[seeds[0]]["evaluate"]["episodes"]
 fig6 = plots.plot_decoder_curve(curve, references, methods=["cdpc"], title=f"{task}: decoder performance",
                                 episodes=validation_episodes)
-files.figures.mkdir(parents=True, exist_ok=True)
-plots.save(fig6, files.figures / "fig6_decoder_performance")
+files.outputs.figures.mkdir(parents=True, exist_ok=True)
+plots.show(fig6, files.outputs.figures / "fig6_decoder_performance")
 
 # %% [markdown]
 # Every method with a state decoder, each in the same planner (the BC proposal and target
@@ -121,7 +126,7 @@ plots.save(fig6, files.figures / "fig6_decoder_performance")
 # %%
 fig6_all = plots.plot_curves_by_method(curves, references, f"{task}: decoder performance of every method",
                                        methods.decoder_curves(), episodes=validation_episodes)
-plots.save(fig6_all, files.figures / "fig6_decoder_performance_all")
+plots.show(fig6_all, files.outputs.figures / "fig6_decoder_performance_all")
 
 # %% [markdown]
 # ## Fig. 7: with and without L_pref
@@ -129,7 +134,7 @@ plots.save(fig6_all, files.figures / "fig6_decoder_performance_all")
 # %%
 fig7 = plots.plot_decoder_curve(curve, references, methods=["cdpc", "cdpc_no_pref"],
                                 title=f"{task}: ablation of L_pref", episodes=validation_episodes)
-plots.save(fig7, files.figures / "fig7_without_preferences")
+plots.show(fig7, files.outputs.figures / "fig7_without_preferences")
 
 # %% [markdown]
 # ## Fig. 8: preference accuracy of the decoders (held-out pairs)
@@ -140,15 +145,15 @@ fig8 = plots.plot_method_bars(accuracy_summary, f"{task}: preference accuracy of
                               labels=methods.decoders(),
                               points=accuracy.rename(columns={"preference_accuracy": "value"}),
                               note=f"mean of {len(seeds)} seeds, 95% t-interval over seeds")
-plots.save(fig8, files.figures / "fig8_preference_accuracy")
+plots.show(fig8, files.outputs.figures / "fig8_preference_accuracy")
 fig8b = plots.plot_decoder_curve(curve, {"chance": 0.5}, value="preference_accuracy",
                                  ylabel="held-out preference accuracy", methods=["cdpc", "cdpc_no_pref"],
                                  title=f"{task}: preference accuracy during training")
-plots.save(fig8b, files.figures / "fig8_preference_accuracy_curve")
+plots.show(fig8b, files.outputs.figures / "fig8_preference_accuracy_curve")
 fig8c = plots.plot_curves_by_method(curves, {"chance": 0.5}, f"{task}: preference accuracy along training",
                                     methods.decoder_curves(), value="preference_accuracy",
                                     ylabel="held-out preference accuracy", titles=methods.decoder_panels())
-plots.save(fig8c, files.figures / "fig8_preference_accuracy_all")
+plots.show(fig8c, files.outputs.figures / "fig8_preference_accuracy_all")
 
 # %% [markdown]
 # ## Fig. 12: the naive method of App. B (π_src through CDPC's decoder and an action encoder)
@@ -164,7 +169,7 @@ if "naive_cdpc" in stages:
                                      title=f"{task}: naive CDPC (App. B)",
                                      xlabel=methods.METHODS["naive_cdpc"].curve_axis, per_seed=True,
                                      episodes=validation_episodes)
-    plots.save(fig12, files.figures / "fig12_naive_cdpc")
+    plots.show(fig12, files.outputs.figures / "fig12_naive_cdpc")
 
 # %% [markdown]
 # ## The planners compared, and every method's final return
@@ -175,7 +180,7 @@ planners = [m for m in ("cdpc", "cdpc_cem", "cdpc_mppi") if m in matrices]
 fig_planners = plots.plot_method_intervals(summary[summary["method"].isin(planners)], f"{task}: planners",
                                            "final true target return", note=final_note,
                                            reference={"BC": by_method.loc["bc", "mean"], "expert": expert_return})
-plots.save(fig_planners, files.figures / "planners")
+plots.show(fig_planners, files.outputs.figures / "planners")
 # uniform random actions (about −60 on Reacher, mostly control cost) would squash the scale;
 # the zoomed panel spreads out the methods above the zero action
 others = summary[summary["method"] != "random"]
@@ -188,16 +193,16 @@ fig_all = plots.plot_method_intervals(
     others, f"{task}: final return of every method (uniform random: {random_return:.1f})",
     "final true target return", note=final_note, reference={"expert": expert_return, "zero action": zero_return},
     zoom=zoom)
-plots.save(fig_all, files.figures / "final_returns")
+plots.show(fig_all, files.outputs.figures / "final_returns")
 
 # %%
 # CAT-TR's budget of target interactions, reported beside its return (every other method: 0)
 interactions = {m: int(np.mean([per_seed[s]["cat_tr"]["methods"][m]["target_interactions"] for s in seeds]))
                 for m in ("cat_tr",) if "cat_tr" in stages}
 summary["target_interactions"] = summary["method"].map(interactions).fillna(0).astype(int)
-files.summary(".csv").parent.mkdir(parents=True, exist_ok=True)
-write_text(files.summary(".csv"), summary.to_csv(index=False))
-write_json(files.summary(".json"), {
+files.outputs.summary(".csv").parent.mkdir(parents=True, exist_ok=True)
+write_text(files.outputs.summary(".csv"), summary.to_csv(index=False))
+write_json(files.outputs.summary(".json"), {
     "task": task, "seeds": seeds, "episodes": int(summary["episodes"].iloc[0]),
     "methods": {row.method: {"mean": row.mean, "low": row.low, "high": row.high,
                              "normalized_score": row.normalized_mean,

@@ -44,31 +44,28 @@ evaluation = {"episodes": 20, "validation_episodes": 5, "planners": ["random_sho
 max_episode_steps = 0
 
 # %%
+from cdpc.stage import check_inputs
+
+check_inputs(method, f"{task}/{seed}")  # by hand: a missing input names the `dvc repro` target that makes it
+
+# %%
 import pandas as pd
 from IPython.display import display
 
-from cdpc import config, data as datasets, evaluate, experts, plots
+from cdpc import config, data as datasets, experts, plots
 from cdpc.baselines import cmd, correspondence, dcc
 from cdpc.models import MLPMap
-from cdpc.paths import project_root
 from cdpc.results import StageResults, method_metrics
 from cdpc.protocol import Protocol
-from cdpc.study import TaskFiles
 from cdpc.threads import torch_threads
 
 TRAINERS = {"dcc": dcc.train_dcc, "cmd": cmd.train_cmd}
 if method not in TRAINERS:
     raise config.ParamsError(f"method = {method!r} is not allowed: expected one of {', '.join(TRAINERS)}")
 method_settings = config.validate_section(method, settings)
-planner_settings = config.validate_section("mpc", mpc)
-eval_settings = config.validate_section("evaluation", evaluation)
-config.validate_section("decoder", {"gamma": gamma}, partial=True)
-config.validate_section("data", {"max_episode_steps": max_episode_steps}, partial=True)
-config.validate_run(task, seed)
-train = TRAINERS[method]
-files = TaskFiles(project_root(), task)
-protocol = Protocol(files, seed, planner=planner_settings, evaluation=eval_settings, gamma=gamma,
-                    max_episode_steps=max_episode_steps)
+protocol = Protocol.from_parameters(task, seed, mpc=mpc, evaluation=evaluation, gamma=gamma,
+                                    max_episode_steps=max_episode_steps)
+train, files = TRAINERS[method], protocol.files
 plots.apply_style()
 
 target = datasets.load_learner_dataset(files.target_dataset)  # the reward firewall: no rewards, no labels
@@ -79,7 +76,7 @@ source_expert = experts.load_expert(files.source_expert, device="cpu")
 # ## The source forward model F_src (trained first, then frozen), and the maps (or resume)
 
 # %%
-out = files.run(seed) / method
+out = files.outputs.run(seed) / method
 out.mkdir(parents=True, exist_ok=True)
 with torch_threads(1):
     source_model = correspondence.fit_source_model(source, iterations=method_settings.source_model_iterations,
@@ -93,6 +90,7 @@ fig = plots.plot_model_losses(
                              "loss": log[term].abs().rolling(200, min_periods=1).mean()})
                for term in ("dynamics", "adversarial", "action_cycle") if log[term].notna().any()]).dropna(),
     f"{task}: {method.upper()} training losses (seed {seed})")
+plots.show(fig)
 
 # %% [markdown]
 # ## Final returns, G in the planner, preference accuracy, and the decoder curve
@@ -110,6 +108,6 @@ with torch_threads(1):
 display(pd.DataFrame(method_metrics(returns)).T, curve)
 
 # %%
-StageResults(files, seed, method).write(returns, episodes=eval_settings.episodes, curve=curve,
+StageResults(files, seed, method).write(returns, episodes=protocol.evaluation.episodes, curve=curve,
                                         per_method={"preference_accuracy": {method: accuracy}},
                                         final_dynamics_loss=float(log["dynamics"].dropna().tail(200).mean()))

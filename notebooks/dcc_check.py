@@ -40,6 +40,11 @@ cmd = {"source_model_iterations": 5000, "steps": 42000, "batch_size": 32, "lr": 
        "action_hidden": [64, 256], "discriminator_hidden": [64, 64]}
 
 # %%
+from cdpc.stage import check_inputs
+
+check_inputs("dcc_check")  # by hand: a missing input names the `dvc repro` target that makes it
+
+# %%
 import dataclasses
 
 import pandas as pd
@@ -49,7 +54,7 @@ from cdpc import config, experts, plots
 from cdpc.baselines.permuted import PermutedCheck, reacher_symmetries
 from cdpc.envs.pairs import ENV_IDS
 from cdpc.io import write_json
-from cdpc.paths import project_root
+from cdpc.paths import output_root, project_root
 from cdpc.threads import torch_threads
 
 check = config.validate_section("dcc_check", dcc_check)
@@ -57,8 +62,9 @@ dcc_params = config.validate_section("dcc", dcc)
 cmd_params = config.validate_section("cmd", cmd)
 SOURCE = "Reacher-obsreward-v0"  # the symmetries below are Reacher's
 root = project_root()
-out = root / "data" / "dcc_check"
-figures = root / "figures" / "dcc_check"
+out_root = output_root(root)  # where results go: scratch/ unless a pipeline stage runs this
+out = out_root / "data" / "dcc_check"
+figures = out_root / "figures" / "dcc_check"
 figures.mkdir(parents=True, exist_ok=True)
 plots.apply_style()
 
@@ -124,7 +130,7 @@ fig = plots.plot_coordinate_errors(errors, COORDINATES, f"{SOURCE} with permuted
                                    f"coordinate, up to Reacher's symmetries\n(seed {check.seed}; returns of π_src "
                                    f"through each run's maps; expert {permuted.expert_return:.1f})",
                                    {n: r["mapped_return"] for n, r in runs.items()})
-plots.save(fig, figures / "coordinate_errors")
+plots.show(fig, figures / "coordinate_errors")
 
 # %%
 checks = {
@@ -134,7 +140,7 @@ checks = {
     < 0.25 * runs["swapped start"]["correspondence_error"],
     "dcc_from_random_start_recovers": runs["DCC"]["correspondence_error"] < 0.1,
 }
-write_json(root / "metrics" / "dcc_check.json", {
+write_json(out_root / "metrics" / "dcc_check.json", {
     "source": SOURCE, "seed": check.seed, "obs_permutation": permuted.obs_permutation.tolist(),
     "action_permutation": permuted.action_permutation.tolist(), "expert_return": permuted.expert_return,
     "swapped_pairs": SWAPS, "runs": {name: {**r, **objectives[name]} for name, r in runs.items()}, "checks": checks,

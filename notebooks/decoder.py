@@ -37,6 +37,11 @@ decoder = {"iterations": 500, "batch_pairs": 32, "lr": 0.001, "gamma": 0.99, "be
            "dcc_form": "simulator", "dcc_transitions": 3200, "checkpoint_every": 50, "hidden": 128, "dropout": 0.1}
 
 # %%
+from cdpc.stage import check_inputs
+
+check_inputs("decoder", f"{task}/{seed}/{variant}")  # by hand: a missing input names the `dvc repro` target that makes it
+
+# %%
 import pandas as pd
 
 from cdpc import config, data as datasets, experts, plots
@@ -69,7 +74,7 @@ source = source_side(domains, experts.load_expert(files.source_expert, device="c
 # ## Train (or resume from the last checkpoint)
 
 # %%
-out = files.decoder(seed, variant)
+out = files.outputs.decoder(seed, variant)
 with torch_threads(1):
     final = train_decoder(target, labels.train(), source, settings, out, seed=seed, use_preferences=variant == "cdpc")
 
@@ -89,11 +94,12 @@ accuracy = pd.DataFrame([
         domains.source_act_dim, settings.gamma)}
     for it in checkpoint_iterations(out)])
 fig = plots.plot_decoder_training(log, accuracy, title=f"{task}: decoder training ({variant}, seed {seed})")
+plots.show(fig)
 accuracy
 
 # %%
-files.metrics(seed).mkdir(parents=True, exist_ok=True)
-write_json(files.metrics(seed) / f"decoder_{variant}.json", {
+files.outputs.metrics(seed).mkdir(parents=True, exist_ok=True)
+write_json(files.outputs.metrics(seed) / f"decoder_{variant}.json", {
     "task": task, "seed": seed, "variant": variant, "iterations": settings.iterations,
     "final_loss": float(log["loss"].iloc[-20:].mean()), "final_pref_loss": float(log["pref"].iloc[-20:].mean()),
     "final_dcc_loss": float(log["dcc"].iloc[-20:].mean()), "final_rec_loss": float(log["rec"].iloc[-20:].mean()),

@@ -44,26 +44,24 @@ evaluation = {"episodes": 20, "validation_episodes": 5, "planners": ["random_sho
 max_episode_steps = 0  # data.max_episode_steps: 0 keeps the env's own episode length
 
 # %%
+from cdpc.stage import check_inputs
+
+check_inputs("evaluate", f"{task}/{seed}")  # by hand: a missing input names the `dvc repro` target that makes it
+
+# %%
 import pandas as pd
 from IPython.display import display
 
-from cdpc import config, evaluate, experts, methods, plots
+from cdpc import evaluate, experts, methods, plots
 from cdpc.decoder_training import checkpoint_iterations, checkpoint_path
 from cdpc.models import StateDecoder
-from cdpc.paths import project_root
 from cdpc.protocol import Protocol
 from cdpc.results import StageResults
-from cdpc.study import TaskFiles
 from cdpc.threads import torch_threads
 
-planner_settings = config.validate_section("mpc", mpc)
-eval_settings = config.validate_section("evaluation", evaluation)
-config.validate_section("decoder", {"gamma": gamma}, partial=True)
-config.validate_section("data", {"max_episode_steps": max_episode_steps}, partial=True)
-config.validate_run(task, seed)
-files = TaskFiles(project_root(), task)
-protocol = Protocol(files, seed, planner=planner_settings, evaluation=eval_settings, gamma=gamma,
-                    max_episode_steps=max_episode_steps)
+protocol = Protocol.from_parameters(task, seed, mpc=mpc, evaluation=evaluation, gamma=gamma,
+                                    max_episode_steps=max_episode_steps)
+files, eval_settings = protocol.files, protocol.evaluation
 plots.apply_style()
 
 decoders = {"cdpc": StateDecoder.load(files.decoder(seed, "cdpc") / "decoder.pt"),
@@ -114,6 +112,7 @@ curve = pd.concat(curves, ignore_index=True)
 fig = plots.plot_decoder_curve(curve.assign(seed=seed), reference={"expert": validation_references["expert"],
                                                                     "BC": validation_references["bc"]},
                                title=f"{task}: decoder performance (seed {seed}, validation episodes)")
+plots.show(fig)
 
 # %%
 normalized = {m: float(evaluate.normalized_score(r.mean(), returns["random"].mean(), returns["expert"].mean()))

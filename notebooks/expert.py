@@ -46,7 +46,7 @@ from IPython.display import display
 
 from cdpc import config, experts, plots
 from cdpc.io import write_json, write_text
-from cdpc.paths import project_root
+from cdpc.paths import output_root, project_root
 
 params = config.validate_section("experts", dict(seed=seed, eval_every=eval_every, eval_episodes=eval_episodes,
                                                   checkpoint_every=checkpoint_every, sac=sac), partial=True)
@@ -54,7 +54,8 @@ env_id = config.source_env_id(env) if role == "source" else config.target_env_id
 if not isinstance(expert_steps, int) or expert_steps < 1:
     raise config.ParamsError(f"expert_steps = {expert_steps!r} is not allowed: expected an integer >= 1")
 root = project_root()
-out = root / "data" / "experts" / env
+out_root = output_root(root)  # where results go: scratch/ unless a pipeline stage runs this
+out = out_root / "data" / "experts" / env
 work = root / ".cdpc" / "experts" / env  # checkpoints: not a DVC output
 plots.apply_style()
 
@@ -80,12 +81,13 @@ report
 curve = pd.read_csv(out / "learning_curve.csv")
 display(curve.tail())
 fig = plots.plot_learning_curve(curve, title=f"{env}: SAC expert")
+plots.show(fig)
 
 # %%
-(root / "metrics" / "experts").mkdir(parents=True, exist_ok=True)
-write_text(root / "metrics" / "experts" / f"{env}_curve.csv", curve.to_csv(index=False))
+(out_root / "metrics" / "experts").mkdir(parents=True, exist_ok=True)
+write_text(out_root / "metrics" / "experts" / f"{env}_curve.csv", curve.to_csv(index=False))
 # Only what the run computed: no timings, nor where it resumed from (the same expert either way).
 metrics = {"env": env, "env_id": report.env_id, "role": role, "seed": params.seed, "steps": report.steps,
            "return_mean": report.return_mean, "return_std": report.return_std}
-write_json(root / "metrics" / "experts" / f"{env}.json", metrics)
+write_json(out_root / "metrics" / "experts" / f"{env}.json", metrics)
 metrics

@@ -35,7 +35,11 @@ evaluation = {"episodes": 20, "validation_episodes": 5, "planners": ["random_sho
 max_episode_steps = 0
 
 # %%
-import pandas as pd
+from cdpc.stage import check_inputs
+
+check_inputs("naive_cdpc", f"{task}/{seed}")  # by hand: a missing input names the `dvc repro` target that makes it
+
+# %%
 from IPython.display import display
 
 from cdpc import config, data as datasets, evaluate, experts, plots
@@ -69,7 +73,7 @@ env.close()
 # ## Train the action encoder ψ (or resume)
 
 # %%
-out = files.run(seed) / "naive_cdpc"
+out = files.outputs.run(seed) / "naive_cdpc"
 with torch_threads(1):
     action_encoder, log = train_action_encoder(source, state_encoder, reward_model, low, high, settings,
                                                seed=seed, out_dir=out)
@@ -93,6 +97,7 @@ with torch_threads(1):
     returns = {"naive_cdpc": returns_of(NaivePolicy(source_expert, decoder, action_encoder), "naive CDPC")}
 fig = plots.plot_decoder_curve(curve.assign(seed=seed), {}, title=f"{task}: naive CDPC (seed {seed})",
                                xlabel="action-encoder training iterations")
+plots.show(fig)
 display(curve)
 
 # %%

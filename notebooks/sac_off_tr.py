@@ -34,6 +34,11 @@ episodes = 20  # evaluation.episodes: the evaluation episodes of every method
 max_episode_steps = 0
 
 # %%
+from cdpc.stage import check_inputs
+
+check_inputs("sac_off_tr", f"{task}/{seed}")  # by hand: a missing input names the `dvc repro` target that makes it
+
+# %%
 import pandas as pd
 from IPython.display import display
 
@@ -46,14 +51,13 @@ from cdpc.results import StageResults, method_metrics
 from cdpc.study import TaskFiles
 from cdpc.threads import torch_threads
 
-config.validate_section("baselines", {"sac_gradient_steps": gradient_steps}, partial=True)
-sac_settings = config.validate_section("experts", {"sac": sac}, partial=True).sac
-config.validate_section("evaluation", {"episodes": episodes}, partial=True)
-config.validate_section("data", {"max_episode_steps": max_episode_steps}, partial=True)
+sac_settings = config.validate_parts(baselines={"sac_gradient_steps": gradient_steps}, experts={"sac": sac},
+                                     evaluation={"episodes": episodes},
+                                     data={"max_episode_steps": max_episode_steps}).experts.sac
 config.validate_run(task, seed)
 files = TaskFiles(project_root(), task)
 domains = pair(task)
-out = files.run(seed) / "sac_off_tr"
+out = files.outputs.run(seed) / "sac_off_tr"
 out.mkdir(parents=True, exist_ok=True)
 
 target = datasets.load_learner_dataset(files.target_dataset)  # the transitions; their rewards come next

@@ -29,32 +29,37 @@ expert_ratio = 0.5
 max_episode_steps = 0
 
 # %%
+from cdpc.stage import check_inputs
+
+check_inputs("data_source", env)  # by hand: a missing input names the `dvc repro` target that makes it
+
+# %%
 import pandas as pd
 from IPython.display import display
 
 from cdpc import config, data as datasets, experts, plots
 from cdpc.io import write_json
-from cdpc.paths import project_root
+from cdpc.paths import output_root, project_root
 
 config.validate_section("data", {"seed": seed, "source_transitions": transitions, "max_episode_steps": max_episode_steps,
                                  "source_expert_ratio": expert_ratio}, partial=True)
 env_id = config.source_env_id(env)
 root = project_root()
-out = root / "data" / "source" / env
+out_root = output_root(root)  # where results go: scratch/ unless a pipeline stage runs this
+out = out_root / "data" / "source" / env
 plots.apply_style()
 
 # %%
 expert = experts.load_expert(root / "data" / "experts" / env / "expert.zip")
 policy = experts.expert_policy(expert, deterministic=False, seed=seed)
-episodes = datasets.collect_episodes(env_id, policy, transitions=transitions, expert_ratio=expert_ratio, seed=seed,
-                                     max_episode_steps=max_episode_steps)
-metadata = {"domain": "source",
-            "params": datasets.collection_params(transitions, expert_ratio, seed, max_episode_steps)}
-datasets.write_dataset(out / "episodes", episodes, env_id=env_id, metadata=metadata)
+episodes, metadata = datasets.collect_dataset(out / "episodes", env_id, policy, domain="source",
+                                              transitions=transitions, expert_ratio=expert_ratio, seed=seed,
+                                              max_episode_steps=max_episode_steps)
 source_data = datasets.load_source_dataset(out / "episodes", expected_metadata=metadata)
 by_behaviour = pd.DataFrame({"return": source_data.returns, "behaviour": source_data.behaviour})
 display(by_behaviour.groupby("behaviour")["return"].describe())
 fig = plots.plot_return_histogram(by_behaviour, title=f"{env}: returns of the source data")
+plots.show(fig)
 
 # %%
 share = datasets.expert_share(episodes)
@@ -66,6 +71,6 @@ metrics = {
     "return_mean": float(source_data.returns.mean()),
     "seed": seed,
 }
-(root / "metrics" / "data").mkdir(parents=True, exist_ok=True)
-write_json(root / "metrics" / "data" / f"{env}.json", metrics)
+(out_root / "metrics" / "data").mkdir(parents=True, exist_ok=True)
+write_json(out_root / "metrics" / "data" / f"{env}.json", metrics)
 metrics

@@ -36,6 +36,11 @@ episodes = 10
 current = 0.05  # the key's value in params.yaml
 
 # %%
+from cdpc.stage import check_inputs
+
+check_inputs("sweep_figures", sweep)  # by hand: a missing input names the `dvc repro` target that makes it
+
+# %%
 import json
 
 import pandas as pd
@@ -91,12 +96,12 @@ notes
 # %%
 fig = plots.plot_sweep(summary, key, f"validation return by {key} (sweep {sweep})",
                        plots.sweep_note(len(seeds), episodes), current=current)
-files.figure.parent.mkdir(parents=True, exist_ok=True)
-plots.save(fig, files.figure)
+files.outputs.figure.parent.mkdir(parents=True, exist_ok=True)
+plots.show(fig, files.outputs.figure)
 
 # %%
-write_text(files.summary(".csv"), summary.to_csv(index=False))
-write_json(files.summary(".json"), {
+write_text(files.outputs.summary(".csv"), summary.to_csv(index=False))
+write_json(files.outputs.summary(".json"), {
     "sweep": sweep, "key": key, "params_value": current, "methods": methods, "tasks": tasks, "seeds": seeds,
     "episodes": episodes,
     "interval": plots.sweep_note(len(seeds), episodes),

@@ -37,23 +37,25 @@ mpc = {"horizon": 20, "samples": 50, "noise_std": 0.05, "noise_on": "all", "iter
 max_episode_steps = 0  # data.max_episode_steps: 0 keeps the env's own episode length
 
 # %%
+from cdpc.stage import check_inputs
+
+check_inputs("sweep_planner", f"{sweep}/{task}/{seed}/{value}")  # by hand: a missing input names the `dvc repro` target that makes it
+
+# %%
 from cdpc import config, evaluate
 from cdpc.io import write_json
 from cdpc.models import StateDecoder
 from cdpc.paths import project_root
 from cdpc.protocol import Protocol
-from cdpc.study import SweepFiles, TaskFiles
+from cdpc.study import SweepFiles
 from cdpc.threads import torch_threads
 
 planner_settings = config.sweep_condition(config.validate_section("mpc", mpc), key, value, methods, f"sweeps.{sweep}")
 # the validation episodes alone: Protocol.returns(validation=False) would need `episodes`, which this lacks
 validation = config.validate_section("evaluation", {"validation_episodes": episodes}, partial=True)
-config.validate_section("decoder", {"gamma": gamma}, partial=True)
-config.validate_section("data", {"max_episode_steps": max_episode_steps}, partial=True)
-config.validate_run(task, seed)
-files = TaskFiles(project_root(), task)
-protocol = Protocol(files, seed, planner=planner_settings, evaluation=validation, gamma=gamma,
-                    max_episode_steps=max_episode_steps)
+protocol = Protocol.from_parameters(task, seed, mpc=planner_settings, evaluation=validation, gamma=gamma,
+                                    max_episode_steps=max_episode_steps)
+files = protocol.files
 decoder = StateDecoder.load(files.decoder(seed, "cdpc") / "decoder.pt")
 print(f"{task}, seed {seed}: {key} = {value}, {episodes} validation episodes")
 
@@ -64,7 +66,7 @@ with torch_threads(1):
 {method: round(float(r.mean()), 3) for method, r in returns.items()}
 
 # %%
-out = SweepFiles(project_root(), sweep).condition(task, seed, value)
+out = SweepFiles(project_root(), sweep).outputs.condition(task, seed, value)
 out.parent.mkdir(parents=True, exist_ok=True)
 write_json(out, {"sweep": sweep, "task": task, "seed": seed, "key": key, "value": value, "episodes": episodes,
                  "reset_seeds": [evaluate.VALIDATION_SEED + i for i in range(episodes)],

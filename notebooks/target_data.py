@@ -38,20 +38,25 @@ preferences = {"seed": 0, "n_pairs": 2000, "n_heldout_pairs": 500, "heldout_frac
                "temperature": 1.0, "flip_ratio": 0.0, "equal_threshold": 0.0}
 
 # %%
-import numpy as np
+from cdpc.stage import check_inputs
+
+check_inputs("data_target", env)  # by hand: a missing input names the `dvc repro` target that makes it
+
+# %%
 import pandas as pd
 from IPython.display import display
 
 from cdpc import config, data as datasets, experts, plots
 from cdpc.io import write_json
-from cdpc.paths import project_root
+from cdpc.paths import output_root, project_root
 
 config.validate_section("data", {"seed": seed, "transitions": transitions, "expert_ratio": expert_ratio,
                                  "max_episode_steps": max_episode_steps}, partial=True)
 preference_settings = config.validate_section("preferences", preferences)
 env_id = config.target_env_id(env)
 root = project_root()
-out = root / "data" / "target" / env
+out_root = output_root(root)  # where results go: scratch/ unless a pipeline stage runs this
+out = out_root / "data" / "target" / env
 plots.apply_style()
 
 # %% [markdown]
@@ -63,11 +68,9 @@ plots.apply_style()
 # %%
 expert = experts.load_expert(root / "data" / "experts" / env / "expert.zip")
 policy = experts.expert_policy(expert, deterministic=False, seed=seed)
-episodes = datasets.collect_episodes(env_id, policy, transitions=transitions, expert_ratio=expert_ratio, seed=seed,
-                                     max_episode_steps=max_episode_steps)
-metadata = {"domain": "target",
-            "params": datasets.collection_params(transitions, expert_ratio, seed, max_episode_steps)}
-datasets.write_dataset(out / "episodes", episodes, env_id=env_id, metadata=metadata)
+episodes, _ = datasets.collect_dataset(out / "episodes", env_id, policy, domain="target",
+                                       transitions=transitions, expert_ratio=expert_ratio, seed=seed,
+                                       max_episode_steps=max_episode_steps)
 share = datasets.expert_share(episodes)
 print(f"{len(episodes)} episodes, {sum(e.length for e in episodes)} transitions; expert share {share}")
 
@@ -82,6 +85,7 @@ behaviour = datasets.read_behaviour(out / "episodes")
 by_behaviour = pd.DataFrame({"return": returns, "behaviour": behaviour})
 display(by_behaviour.groupby("behaviour")["return"].describe())
 fig = plots.plot_return_histogram(by_behaviour, title=f"{env}: returns in D_tar")
+plots.show(fig)
 
 # %% [markdown]
 # ## Preference labels
@@ -119,6 +123,6 @@ metrics = {
     "ranking_spearman_with_returns": spearman,
     "seed": seed,
 }
-(root / "metrics" / "data").mkdir(parents=True, exist_ok=True)
-write_json(root / "metrics" / "data" / f"{env}.json", metrics)
+(out_root / "metrics" / "data").mkdir(parents=True, exist_ok=True)
+write_json(out_root / "metrics" / "data" / f"{env}.json", metrics)
 metrics

@@ -35,13 +35,18 @@ target_models = {"dynamics_members": 5, "dynamics_hidden": 200, "dynamics_layers
 dcc_form = "simulator"
 
 # %%
+from cdpc.stage import check_inputs
+
+check_inputs("models", f"{task}/{seed}")  # by hand: a missing input names the `dvc repro` target that makes it
+
+# %%
 import numpy as np
 import pandas as pd
 import torch
 
 from cdpc import config, data as datasets, plots
 from cdpc.envs import make_env
-from cdpc.io import write_json, write_text
+from cdpc.io import write_json
 from cdpc.models import BCPolicy, EnsembleDynamics, Normalizer, dynamics_normalizers, train_bc, train_dynamics
 from cdpc.paths import project_root
 from cdpc.study import TaskFiles
@@ -51,7 +56,7 @@ settings = config.validate_section("target_models", target_models)
 config.validate_section("decoder", {"dcc_form": dcc_form}, partial=True)
 config.validate_run(task, seed)
 files = TaskFiles(project_root(), task)
-out = files.models(seed)
+out = files.outputs.models(seed)
 out.mkdir(parents=True, exist_ok=True)
 plots.apply_style()
 
@@ -113,9 +118,10 @@ curves = pd.concat([pd.DataFrame({"model": name, "iteration": np.arange(1, len(l
                     for name, loss in (("target dynamics", dynamics_loss), ("source dynamics", source_loss),
                                        ("BC", bc_loss)) if len(loss)])
 fig = plots.plot_model_losses(curves, title=f"{task}: model training (seed {seed})")
+plots.show(fig)
 metrics = {"task": task, "seed": seed, "bc_episodes": int(len(best)), "bc_transitions": int(rows.sum()),
            "target_dynamics_loss": float(dynamics_loss[-100:].mean()),
            "source_dynamics_loss": float(source_loss[-100:].mean()) if len(source_loss) else None, "bc_loss": float(bc_loss[-100:].mean())}
-files.metrics(seed).mkdir(parents=True, exist_ok=True)
-write_json(files.metrics(seed) / "models.json", metrics)
+files.outputs.metrics(seed).mkdir(parents=True, exist_ok=True)
+write_json(files.outputs.metrics(seed) / "models.json", metrics)
 metrics

@@ -11,6 +11,9 @@ os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 # is imported: two workers with two threads each would contend for the machine's two cores.
 if os.environ.get("PYTEST_XDIST_WORKER"):
     os.environ.setdefault("OMP_NUM_THREADS", "1")
+# The library writes results where a pipeline stage would (cdpc.paths.output_root); the tests
+# of interactive use (scratch/) take this out of their environment.
+os.environ["CDPC_STAGE"] = "tests"
 
 import dataclasses
 import functools
@@ -83,10 +86,11 @@ def project_copy(tmp_path: Path):
 # they are collected first, in this order. `pytest -n 2 --maxschedchunk 1` (the Makefile's)
 # hands each worker two tests to start with: the first worker runs the dvc repro (the
 # longest) and the sweep, the second the halfcheetah stages and the firewall check; both then
-# share the rest.
+# share the rest, the worked examples and the notebook in JupyterLab's browser (a few minutes) first.
 LONG_TESTS = ("test_dvc_repro_is_incremental", "test_halfcheetah_3legs_runs_every_cdpc_stage",
               "test_a_sweep_runs_end_to_end_on_validation_episodes",
-              "test_zeroed_rewards_change_no_output_of_a_reward_free_stage", "test_the_worked_examples_run")
+              "test_zeroed_rewards_change_no_output_of_a_reward_free_stage", "test_the_worked_examples_run",
+              "test_the_gridworld_notebook_runs_in_jupyterlab")
 
 
 def pytest_collection_modifyitems(items: list) -> None:

@@ -384,11 +384,20 @@ def test_simulate_clamps_out_of_range_actions_like_env_step():
 
 
 def test_pair_env_ids_table_matches_every_family():
-    from cdpc.envs import pairs as pairs_module
+    from cdpc.envs import pair
+    from cdpc.envs.pairs import PAIR_ENV_IDS, PAIR_NAMES
 
-    for name in pairs_module.PAIR_NAMES:
-        p = pairs_module.pair(name)
-        assert pairs_module.PAIR_ENV_IDS[name] == (p.source_id, p.target_id)
+    for name in PAIR_NAMES:
+        p = pair(name)
+        assert PAIR_ENV_IDS[name] == (p.source_id, p.target_id)
+
+
+def test_the_pair_table_imports_no_simulator():
+    # config validates params against the table: it must not pay for mujoco or robosuite
+    code = ("import sys, cdpc.envs.pairs, cdpc.config; "
+            "print(sorted(m for m in sys.modules if m.startswith(('cdpc.envs.', 'mujoco', 'robosuite'))))")
+    loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert eval(loaded) == ["cdpc.envs.families", "cdpc.envs.pairs"]
 
 
 def test_make_env_by_key_and_unknown_env():

@@ -56,8 +56,8 @@ def apply(project: Path, attributes: dict, text: str) -> None:
 
 
 def run(project: Path, *command: str) -> str:
-    """A command of the project, in its own process (so it imports the copy's cdpc)."""
-    result = subprocess.run([sys.executable, "-m", *command], cwd=project, capture_output=True, text=True,
+    """`python COMMAND` in the copy, in its own process (so it imports the copy's cdpc)."""
+    result = subprocess.run([sys.executable, *command], cwd=project, capture_output=True, text=True,
                             env={**os.environ, "PYTHONPATH": str(project)})
     assert result.returncode == 0, f"{' '.join(command)}:\n{result.stdout[-3000:]}\n{result.stderr[-3000:]}"
     return result.stdout
@@ -76,38 +76,38 @@ def test_the_worked_examples_run(project_copy):
     project = project_copy(profile="smoke", overrides=TINY)
     for attributes, text in doc_blocks():
         apply(project, attributes, text)
-    assert "ok" in run(project, "cdpc.config", "check")
+    assert "ok" in run(project, "-m", "cdpc.config", "check")
 
     # the pair: the new task is the study's, and its target expert trains
     params = yaml.safe_load((project / "params.yaml").read_text())
     assert "reacher-2joints" in params["study"]["tasks"]
     params["experts"]["target_steps"]["Reacher-2joints-v0"] = 100  # the page's 40000, at smoke scale
     (project / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
-    run(project, "cdpc.stage", "expert_target", "Reacher-2joints-v0")
+    run(project, "-m", "cdpc.stage", "expert_target", "Reacher-2joints-v0")
     assert json.loads((project / "metrics" / "experts" / "Reacher-2joints-v0.json").read_text())["steps"] == 100
 
     # what the baseline and the sweep build on, for one task and seed
     for stage in (("expert_source", "Reacher-obsreward-v0"), ("expert_target", "Reacher-3joints-v0"),
                   ("data_target", "Reacher-3joints-v0"), ("data_source", "Reacher-obsreward-v0")):
-        run(project, "cdpc.stage", *stage)
-    run(project, "cdpc.study", "inputs", TASK)
-    run(project, "cdpc.stage", "models", f"{TASK}/0")
-    run(project, "cdpc.stage", "decoder", f"{TASK}/0/cdpc")
+        run(project, "-m", "cdpc.stage", *stage)
+    run(project, "-m", "cdpc.study", "inputs", TASK)
+    run(project, "-m", "cdpc.stage", "models", f"{TASK}/0")
+    run(project, "-m", "cdpc.stage", "decoder", f"{TASK}/0/cdpc")
 
     # the baseline: its results where every figure finds them, its method in the table
-    run(project, "cdpc.stage", "bc_all", f"{TASK}/0")
+    run(project, "-m", "cdpc.stage", "bc_all", f"{TASK}/0")
     metrics = json.loads((project / "metrics" / "cdpc" / TASK / "seed0" / "bc_all.json").read_text())
     assert list(metrics["methods"]) == ["bc_all"] and metrics["episodes"] == 1
     assert (project / "data" / "cdpc" / TASK / "seed0" / "bc_all" / "bc_all.pt").is_file()
-    assert "'bc_all'" in run(project, "cdpc.methods")  # its row: the figures and results.STAGES read it
+    assert "'bc_all'" in run(project, "-c", "from cdpc import methods; print(methods.stages())")  # its row: the figures and results.STAGES read it
 
     # the figure
-    run(project, "cdpc.stage", "fig_bc_all", TASK)
+    run(project, "-m", "cdpc.stage", "fig_bc_all", TASK)
     assert (project / "figures" / "extending" / f"{TASK}.png").stat().st_size > 1000
 
     # the sweep: both conditions, then its aggregate
     for value in ("10", "25"):
-        run(project, "cdpc.stage", "sweep_planner", f"planner_samples/{TASK}/0/{value}")
-    run(project, "cdpc.stage", "sweep_figures", "planner_samples")
+        run(project, "-m", "cdpc.stage", "sweep_planner", f"planner_samples/{TASK}/0/{value}")
+    run(project, "-m", "cdpc.stage", "sweep_figures", "planner_samples")
     summary = json.loads((project / "metrics" / "sweeps" / "planner_samples.json").read_text())
     assert summary["key"] == "mpc.samples"

@@ -230,3 +230,189 @@ def test_learning_is_deterministic_for_a_seed(world):
 def test_bad_grid_size_raises():
     with pytest.raises(ValueError, match="size"):
         g.GridWorld(size=1)
+
+
+def test_soft_returns_are_the_expected_return_of_independently_decoded_steps(world):
+    """Against brute force: every decoded sequence of a short trajectory, weighted by its probability."""
+    rng = np.random.default_rng(2)
+    probs = torch.as_tensor(rng.dirichlet(np.full(9, 0.5), size=9))[None]  # soft decoder [1, n_tar, n_src]
+    paths = [np.array([0, 3, 6, 7]), np.array([0, 1, 2]), np.array([0, 3, 6, 7, 8])]
+    padded, lengths = g.pad(paths)
+    soft = g.soft_returns(world, probs, padded, lengths)[0].numpy()
+    for path, value in zip(paths, soft):
+        sequences = np.array(list(itertools.product(range(9), repeat=len(path))))  # every decoding
+        weights = probs[0].numpy()[path, sequences].prod(-1)
+        assert value == pytest.approx((weights * world.returns(sequences)).sum())
+
+
+# ------------------------------------------------ transition by transition
+
+
+def test_transition_errors_sum_to_the_dcc_loss(world, enumeration):
+    rng = np.random.default_rng(4)
+    for p in [*enumeration.zero_loss, *rng.integers(0, len(enumeration.decoders), 5)]:
+        decoder, actions = enumeration.decoders[p], enumeration.action_maps[p]
+        errors = g.transition_errors(world, decoder, actions)
+        assert errors.shape == (9, 4)
+        assert errors.sum() == g.dcc_loss(world, decoder, actions) == enumeration.losses[p]
+
+
+def test_best_action_maps_give_the_transpose_its_swapped_moves(world):
+    losses, maps = g.best_action_maps(world, np.stack([world.true_decoder, world.transpose_decoder]))
+    assert losses.tolist() == [0, 0]
+    assert maps.tolist() == [[UP, DOWN, LEFT, RIGHT], [LEFT, RIGHT, UP, DOWN]]
+
+
+def test_trajectory_steps_recover_the_actions_and_find_broken_steps(world):
+    tau = g.paper_trajectory(world)
+    actions, errors = g.trajectory_steps(world, world.transpose_decoder, np.array([LEFT, RIGHT, UP, DOWN]), tau)
+    assert actions.tolist() == [RIGHT, RIGHT, DOWN, DOWN] and errors.tolist() == [0, 0, 0, 0]
+    # A wall bump at the start: up and left both stay; either explains it under the identity.
+    actions, errors = g.trajectory_steps(world, world.true_decoder, np.arange(4), np.array([0, 0, 1]))
+    assert actions.tolist() == [UP, RIGHT] and errors.tolist() == [0, 0]
+    swap_two = world.true_decoder.copy()
+    swap_two[[1, 4]] = swap_two[[4, 1]]
+    _, errors = g.trajectory_steps(world, swap_two, np.arange(4), tau)
+    assert errors[0] > 0
+    with pytest.raises(ValueError, match="no action takes state 0 to 8"):
+        g.trajectory_steps(world, world.true_decoder, np.arange(4), np.array([0, 8]))
+
+
+def test_preference_only_decoder_keeps_every_order_but_breaks_the_dynamics(world, enumeration):
+    paths = g.self_avoiding_paths(world)
+    pairs = g.label_pairs(world, paths)
+    consistent = g.preference_consistent(world, enumeration.decoders, paths, pairs)
+    index = g.preference_only_decoder(enumeration, consistent)
+    assert consistent[index] and enumeration.losses[index] > 0
+    assert enumeration.losses[index] == enumeration.losses[consistent & (enumeration.losses > 0)].min()
+    with pytest.raises(ValueError, match="DCC loss above zero"):
+        g.preference_only_decoder(enumeration, enumeration.losses == 0)
+
+
+def test_random_decoder_is_a_seeded_permutation(world):
+    a, b = g.random_decoder(world, 3), g.random_decoder(world, 3)
+    assert np.array_equal(a, b) and sorted(a.tolist()) == list(range(9))
+    assert not np.array_equal(a, g.random_decoder(world, 4))
+
+
+def test_hard_preference_loss_is_eq2_on_decoded_returns(world):
+    paths = g.self_avoiding_paths(world)
+    pairs = g.label_pairs(world, paths)
+    padded, lengths = g.pad(paths)
+    returns = world.returns(world.transpose_decoder[padded], lengths)
+    expected = np.log1p(np.exp(returns[pairs[:, 1]] - returns[pairs[:, 0]])).mean()
+    assert g.hard_preference_loss(world, world.transpose_decoder, paths, pairs) == pytest.approx(expected)
+
+
+# --------------------------------------------------------- the explorer
+
+
+@pytest.fixture(scope="module")
+def lesson(world, enumeration):
+    """The notebook's teaching setting: the labelled paths and pairs, the explorer's four decoders."""
+    from cdpc import gridworld_explorer as gx
+
+    paths = g.self_avoiding_paths(world)
+    pairs = g.label_pairs(world, paths)
+    consistent = g.preference_consistent(world, enumeration.decoders, paths, pairs)
+    impostor = enumeration.decoders[g.preference_only_decoder(enumeration, consistent)]
+    return paths, pairs, gx.explorer_decodings(world, paths, pairs, impostor, seed=0)
+
+
+def test_explorer_decodings_are_the_four_promised(world, lesson):
+    from cdpc import gridworld_explorer as gx
+
+    paths, pairs, decodings = lesson
+    assert tuple(decodings) == gx.DECODER_CHOICES == ("truth", "transpose", "preference-consistent", "random")
+    assert np.array_equal(decodings["truth"].decoder, world.true_decoder)
+    assert np.array_equal(decodings["transpose"].decoder, world.transpose_decoder)
+    assert decodings["truth"].dcc_loss == decodings["transpose"].dcc_loss == 0
+    assert decodings["truth"].pairs_kept == decodings["preference-consistent"].pairs_kept == len(pairs)
+    assert decodings["transpose"].pairs_kept < len(pairs)
+    assert decodings["preference-consistent"].dcc_loss > 0
+    assert np.array_equal(decodings["random"].decoder, g.random_decoder(world, 0))
+
+
+def test_summary_line_gives_source_return_and_dcc_loss(world, lesson):
+    from cdpc import gridworld_explorer as gx
+
+    _, _, decodings = lesson
+    tau = g.paper_trajectory(world)
+    assert gx.summary_line(world, decodings["truth"], tau) == "source return: 1, DCC loss: 0"
+    assert gx.summary_line(world, decodings["transpose"], tau) == "source return: 1.5, DCC loss: 0"
+    impostor = decodings["preference-consistent"]
+    assert gx.summary_line(world, impostor, tau) == (
+        f"source return: {world.returns(impostor.decoder[tau]):g}, DCC loss: {impostor.dcc_loss}")
+
+
+def test_transition_table_shows_the_transpose_consistent_everywhere(world, lesson):
+    from cdpc import gridworld_explorer as gx
+
+    _, _, decodings = lesson
+    tau = g.paper_trajectory(world)
+    steps = gx.transition_table(world, decodings["transpose"], tau)
+    assert steps["a"].tolist() == ["right", "right", "down", "down"]
+    assert steps["ψ(a)"].tolist() == ["down", "down", "right", "right"]
+    assert (steps["T_src(φ⁻¹(s), ψ(a))"] == steps["φ⁻¹(s′)"]).all() and steps["source can make it"].all()
+    assert len(gx.transition_table(world, decodings["transpose"])) == 36
+    assert gx.transition_table(world, decodings["transpose"])["source can make it"].all()
+    impostor = gx.transition_table(world, decodings["preference-consistent"])
+    assert impostor["squared distance"].sum() == decodings["preference-consistent"].dcc_loss
+
+
+def test_pair_table_finds_the_pairs_the_transpose_gets_wrong(world, lesson):
+    from cdpc import gridworld_explorer as gx
+
+    paths, pairs, decodings = lesson
+    table = gx.pair_table(world, decodings["transpose"], paths, pairs)
+    assert (table["target return τ_i"] > table["target return τ_j"]).all()
+    assert set(table["verdict"]) == {"kept", "tied", "reversed"}
+    assert (gx.pair_table(world, decodings["truth"], paths, pairs)["verdict"] == "kept").all()
+    reversed_pair = table[table["verdict"] == "reversed"].iloc[0]
+    rows = gx.describe_pair(world, decodings["transpose"], paths, (reversed_pair["i"], reversed_pair["j"]))
+    assert rows["target return"].iloc[0] > rows["target return"].iloc[1]
+    assert rows["source return"].iloc[0] < rows["source return"].iloc[1]
+
+
+def _widgets(box) -> dict:
+    """The explorer's widgets by description, and its Output."""
+    import ipywidgets as widgets
+
+    found, stack = {}, [box]
+    while stack:
+        widget = stack.pop()
+        stack.extend(getattr(widget, "children", ()))
+        if isinstance(widget, widgets.Output):
+            found["output"] = widget
+        elif getattr(widget, "description", ""):
+            found[widget.description] = widget
+    return found
+
+
+def test_explorer_renders_at_once_and_on_every_change(world, lesson):
+    import re
+
+    import ipywidgets as widgets
+
+    from cdpc import gridworld_explorer as gx
+
+    paths, pairs, decodings = lesson
+    parts = _widgets(gx.explorer(world, decodings, paths, pairs, trajectory=2))
+    assert isinstance(parts["decoder"], widgets.Dropdown) and parts["decoder"].options == gx.DECODER_CHOICES
+    assert isinstance(parts["trajectory"], widgets.Dropdown)
+
+    def shown():
+        text, image = parts["output"].outputs
+        assert image["output_type"] == "display_data" and image["data"]["image/png"].startswith("iVBOR")  # a PNG
+        return text["text"]
+
+    first = shown()
+    assert first.splitlines()[0] == gx.summary_line(world, decodings["truth"], paths[2])
+    parts["decoder"].value = "random"
+    assert shown().splitlines()[0] == gx.summary_line(world, decodings["random"], paths[2]) != first.splitlines()[0]
+    parts["trajectory"].value = 0
+    assert shown().splitlines()[0] == gx.summary_line(world, decodings["random"], paths[0])
+    assert re.fullmatch(r"source return: [\d.]+, DCC loss: [\d.]+", shown().splitlines()[0])
+    import matplotlib.pyplot as plt
+
+    assert not plt.get_fignums()  # every figure closed

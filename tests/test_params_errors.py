@@ -268,7 +268,7 @@ def test_a_missing_section_is_named_with_what_it_is(raw, section):
     del raw[section]
     message = _error(raw)
     assert f"missing section {section!r}" in message
-    assert config.SECTIONS[section].__doc__.splitlines()[0] in message
+    assert config.section_summary(config.SECTIONS[section]) in message
 
 
 def test_parse_names_a_non_mapping_top_level():

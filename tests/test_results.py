@@ -34,6 +34,19 @@ def test_write_and_read_back(files):
     assert stage.models_dir == files.run(1) / "dcc" and stage.exists()
 
 
+def test_outside_a_stage_results_go_to_scratch(files, monkeypatch):
+    # exploring in JupyterLab must never touch a tracked result (cdpc.paths.output_root)
+    monkeypatch.delenv("CDPC_STAGE")
+    stage = StageResults(files, 0, "baselines")
+    stage.write({"bc": np.array([1.0])}, episodes=1)
+    assert not stage.exists() and not (files.root / "metrics").exists()
+    scratch = StageResults(TaskFiles(files.root / "scratch", files.task), 0, "baselines")
+    assert scratch.read_metrics()["methods"]["bc"]["return_mean"] == 1.0
+    assert files.outputs.decoder(0, "cdpc") == files.root / "scratch" / files.decoder(0, "cdpc").relative_to(files.root)
+    monkeypatch.setenv("CDPC_STAGE", "baselines@reacher-3joints-0")
+    assert files.outputs == files
+
+
 def test_every_stage_is_named_and_its_curve_checked(files):
     with pytest.raises(ValueError, match="stage must be one of evaluate, baselines"):
         StageResults(files, 0, "naive")

@@ -19,6 +19,7 @@ import pytest
 
 from cdpc import stage
 from cdpc.stage import GuardedOutputs
+from conftest import ROOT
 
 TINY = {"gridworld": {"n_inits": 2, "steps": 20}}
 
@@ -218,3 +219,30 @@ def test_a_profile_round_trip_republishes_the_expert(project_copy):
     assert snapshot(project, folders=("data/experts", "metrics/experts")) == smoke
     assert "resumed_from_step=300" in executed.read_text()  # published from its finished run: no training
     assert len(list((project / ".cdpc" / "experts" / "Reacher-3joints-v0").iterdir())) == 2
+
+
+def test_a_notebook_run_by_hand_names_the_target_that_makes_its_missing_input(project_copy, monkeypatch):
+    project = project_copy(profile="smoke")
+    monkeypatch.delenv("CDPC_STAGE")
+    with pytest.raises(stage.MissingInputError) as missing:
+        stage.check_inputs("decoder", "reacher-3joints/0/cdpc", root=project)
+    message = str(missing.value)
+    assert "\n" not in message and message.startswith("missing input data/tasks/reacher-3joints: ")
+    assert "`dvc repro task_inputs@reacher-3joints` makes it" in message and "min on the default profile" in message
+    assert "make smoke" in message
+    with pytest.raises(stage.StageError, match="no stage 'decoder@reacher-9joints-0-cdpc'"):
+        stage.check_inputs("decoder", "reacher-9joints/0/cdpc", root=project)
+    monkeypatch.setenv("CDPC_STAGE", "decoder@reacher-3joints-0-cdpc")  # a stage: DVC made its deps
+    assert stage.check_inputs("decoder", "reacher-3joints/0/cdpc", root=project) is None
+
+
+def test_every_pipeline_notebook_checks_its_inputs_first():
+    import jupytext
+
+    for name, spec in stage.STAGES.items():
+        cells = [cell for cell in jupytext.read(ROOT / spec.notebook).cells if cell.cell_type == "code"]
+        first = cells[1].source  # the cell after `parameters`
+        if name in ("gridworld", "expert_source", "expert_target"):  # no inputs of another stage
+            assert "check_inputs" not in first
+        else:
+            assert first.startswith("from cdpc.stage import check_inputs") and "check_inputs(" in first, name

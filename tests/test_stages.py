@@ -71,7 +71,11 @@ def test_notebook_defaults_match_params_yaml(notebook):
     ]
     assert candidates, f"{notebook}: its default item {item!r} is no item of its stages"
     spec = candidates[0]
-    assert cell == spec.parameters(params, item if spec.items else None)
+    expected = spec.parameters(params, item if spec.items else None)
+    differ = {key: (cell.get(key), expected.get(key)) for key in cell.keys() | expected.keys()
+              if cell.get(key) != expected.get(key)}
+    assert not differ, (f"{notebook}: the parameters cell differs from params.yaml (notebook, params.yaml): "
+                        f"{differ}; `git checkout {notebook}` undoes a saved edit (README, Notebooks)")
 
 
 def test_gridworld_notebook_runs_on_smoke_profile(project_copy):

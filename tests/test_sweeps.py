@@ -123,7 +123,7 @@ def _agent_actions(planner: str, **settings) -> np.ndarray:
     """Three actions of the agent `cross_domain_agent` builds from params-like `settings`."""
     import torch
 
-    from cdpc.envs.pairs import pair
+    from cdpc.envs import pair
     from cdpc.models import BCPolicy, EnsembleDynamics, StateDecoder
     from cdpc.mpc import cross_domain_agent
 

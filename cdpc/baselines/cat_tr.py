@@ -81,13 +81,14 @@ from cdpc.envs import make_env
 from cdpc.io import write_bytes_verified, write_json, write_text
 from cdpc.models.normalizer import Normalizer
 from cdpc.models.state_map import MLPMap
+from cdpc.resume import CHECKPOINTS, checkpoint_file, checkpoint_steps
 from cdpc.sb3_resume import load_ppo_checkpoint, read_ppo_checkpoint, sb3_zip_bytes, write_ppo_checkpoint
 from cdpc.threads import torch_threads
 
 PPO_FILE = "ppo.zip"
 ENCODER_FILE = "state_encoder.pt"
 LOG_FILE = "training_log.csv"
-CHECKPOINT_DIR = "checkpoints"
+CHECKPOINT_DIR = CHECKPOINTS
 RESUME_DIR = "resume"
 RESUME_FILE = "resume.json"
 LOG_COLUMNS = ("timesteps", "return_mean", "episodes", "window_return_mean")
@@ -317,18 +318,12 @@ def state_encoder_of(model: PPO) -> MLPMap:
 
 
 def checkpoint_path(out_dir: str | Path, timesteps: int) -> Path:
-    return Path(out_dir) / CHECKPOINT_DIR / f"state_encoder_{int(timesteps):07d}.pt"
+    return checkpoint_file(out_dir, "state_encoder", timesteps, digits=7)
 
 
 def checkpoint_iterations(out_dir: str | Path) -> list[int]:
     """The timesteps at which G checkpoints exist in out_dir, ascending."""
-    folder = Path(out_dir) / CHECKPOINT_DIR
-    steps = []
-    for path in folder.glob("state_encoder_*.pt"):
-        tail = path.stem.rsplit("_", 1)[-1]
-        if tail.isdigit():
-            steps.append(int(tail))
-    return sorted(steps)
+    return checkpoint_steps(out_dir, "state_encoder")
 
 
 def _write_log(path: Path, rows: list[dict]) -> pd.DataFrame:

@@ -47,11 +47,9 @@ def train_cmd(target: TargetDataset, source: SourceDataset, source_model, settin
     """
     if not isinstance(settings, CMDParams):
         raise TypeError(f"settings must be the params section cmd (CMDParams), got {type(settings).__name__}")
-    parts = corr.training_parts(target, source, source_model, hidden=settings.hidden,
-                                action_hidden=settings.action_hidden, batch_size=settings.batch_size, seed=seed,
+    parts = corr.training_parts(target, source, source_model, settings, seed=seed, transitions=True,
                                 initial_maps=initial_maps)
-    maps = parts.maps
-    discriminator = corr.new_discriminator(source, settings.discriminator_hidden, transitions=True)
+    maps, discriminator = parts.maps, parts.discriminator
     optimizers = {"maps": corr.adam([p for m in maps.by_name().values() for p in m.parameters()], settings.lr),
                   "discriminator": corr.adam(discriminator.parameters(), settings.lr)}
 

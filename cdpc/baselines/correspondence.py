@@ -47,7 +47,7 @@ from tqdm.auto import tqdm
 
 from cdpc.data import SourceDataset, TargetDataset
 from cdpc.models import EnsembleDynamics, MLPMap, Normalizer, dynamics_normalizers, train_dynamics
-from cdpc.resume import LOG_FILE, resume_or_start, write_log, write_state
+from cdpc.resume import LOG_FILE, checkpoint_file, checkpoint_steps, resume_or_start, write_log, write_state
 
 MAP_NAMES = ("state_map", "source_action_map", "target_action_map")
 
@@ -218,12 +218,12 @@ def checkpoint_path(out_dir: str | Path, step: int, name: str = "state_map") -> 
     """out_dir/checkpoints/<name>_XXXXX.pt; name: state_map, source_action_map or target_action_map."""
     if name not in MAP_NAMES:
         raise ValueError(f"name must be one of {', '.join(MAP_NAMES)}, got {name!r}")
-    return Path(out_dir) / "checkpoints" / f"{name}_{step:05d}.pt"
+    return checkpoint_file(out_dir, name, step)
 
 
 def checkpoint_iterations(out_dir: str | Path) -> list[int]:
     """The global steps of the state-map checkpoints in `out_dir`, ascending (0 = untrained)."""
-    return sorted(int(p.stem.rsplit("_", 1)[1]) for p in (Path(out_dir) / "checkpoints").glob("state_map_*.pt"))
+    return checkpoint_steps(out_dir, "state_map")
 
 
 def load_result(out_dir: str | Path) -> CorrespondenceResult:
@@ -313,9 +313,10 @@ class MappedSourcePolicy:
 
 @dataclass
 class TrainingParts:
-    """What a DCC or CMD step needs: the maps, the frozen source step, batches, the generator."""
+    """What a DCC or CMD step needs: the maps, the discriminator, the frozen source step, batches, the generator."""
 
     maps: Maps
+    discriminator: MLPMap
     step: Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
     target_batches: TransitionSampler
     source_batches: TransitionSampler
@@ -337,9 +338,12 @@ class TrainingParts:
                                  maps.source_action_scale, maps.target_action_scale)
 
 
-def training_parts(target: TargetDataset, source: SourceDataset, source_model: nn.Module, *, hidden, action_hidden,
-                   batch_size: int, seed: int, initial_maps: Maps | None = None) -> TrainingParts:
-    """Check the inputs (firewall first), then build untrained maps and samplers from `seed`.
+def training_parts(target: TargetDataset, source: SourceDataset, source_model: nn.Module, settings, *, seed: int,
+                   transitions: bool, initial_maps: Maps | None = None) -> TrainingParts:
+    """Check the inputs (firewall first), then build untrained maps, discriminator and samplers from `seed`.
+
+    settings: params dcc or cmd (the widths and the batch size); transitions: the discriminator
+    scores (s, s′) pairs (CMD) rather than states (DCC).
 
     initial_maps: start from (a copy of) these maps instead of a random initialisation — for
     diagnostics only (`permuted.PermutedCheck` starts near the known truth).
@@ -351,10 +355,11 @@ def training_parts(target: TargetDataset, source: SourceDataset, source_model: n
             getattr(source_model, "action_dim", source.actions.shape[1]) != source.actions.shape[1]:
         raise ValueError(f"source_model must map source states of dim {source.observations.shape[1]} and actions "
                          f"of dim {source.actions.shape[1]}")
-    maps = new_maps(target, source, tuple(hidden), tuple(action_hidden), seed) if initial_maps is None \
-        else copy.deepcopy(initial_maps)
-    return TrainingParts(maps, source_step(source_model), TransitionSampler(target), TransitionSampler(source),
-                         torch.Generator().manual_seed(seed), batch_size)
+    maps = new_maps(target, source, tuple(settings.hidden), tuple(settings.action_hidden), seed) \
+        if initial_maps is None else copy.deepcopy(initial_maps)
+    discriminator = new_discriminator(source, settings.discriminator_hidden, transitions=transitions)
+    return TrainingParts(maps, discriminator, source_step(source_model), TransitionSampler(target),
+                         TransitionSampler(source), torch.Generator().manual_seed(seed), settings.batch_size)
 
 
 def discriminator_update(discriminator: nn.Module, optimizer: torch.optim.Optimizer, real: torch.Tensor,

@@ -53,11 +53,9 @@ def train_dcc(target: TargetDataset, source: SourceDataset, source_model, settin
     """
     if not isinstance(settings, DCCParams):
         raise TypeError(f"settings must be the params section dcc (DCCParams), got {type(settings).__name__}")
-    parts = corr.training_parts(target, source, source_model, hidden=settings.hidden,
-                                action_hidden=settings.action_hidden, batch_size=settings.batch_size, seed=seed,
+    parts = corr.training_parts(target, source, source_model, settings, seed=seed, transitions=False,
                                 initial_maps=initial_maps)
-    maps = parts.maps
-    discriminator = corr.new_discriminator(source, settings.discriminator_hidden, transitions=False)
+    maps, discriminator = parts.maps, parts.discriminator
     action_maps = [maps.source_action_map, maps.target_action_map]
     optimizers = {"state_map": corr.adam(maps.state_map.parameters(), settings.lr),
                   "action_maps": corr.adam([p for m in action_maps for p in m.parameters()], settings.lr),

@@ -58,7 +58,7 @@ from cdpc.data.source import SourceDataset
 from cdpc.experts import policy_actions
 from cdpc.models import MLPMap, Normalizer, StateDecoder
 from cdpc.models.normalizer import as_tensor, check_last_dim
-from cdpc.resume import LOG_FILE, resume_or_start, write_log, write_state
+from cdpc.resume import LOG_FILE, checkpoint_file, checkpoint_steps, resume_or_start, write_log, write_state
 
 FINAL_FILE = "action_encoder.pt"
 LOG_COLUMNS = ("iteration", "loss", "batch_pref_accuracy")
@@ -169,13 +169,12 @@ def new_action_encoder(source: SourceDataset, target_action_low, target_action_h
 
 
 def checkpoint_path(out_dir: str | Path, iteration: int) -> Path:
-    return Path(out_dir) / "checkpoints" / f"action_encoder_{iteration:05d}.pt"
+    return checkpoint_file(out_dir, "action_encoder", iteration)
 
 
 def checkpoint_iterations(out_dir: str | Path) -> list[int]:
     """The iterations of the action-encoder checkpoints in `out_dir`, ascending (0 = untrained)."""
-    return sorted(int(p.stem.rsplit("_", 1)[1])
-                  for p in (Path(out_dir) / "checkpoints").glob("action_encoder_*.pt"))
+    return checkpoint_steps(out_dir, "action_encoder")
 
 
 def train_action_encoder(source: SourceDataset, state_encoder: torch.nn.Module, reward_model: RewardModel,

@@ -19,12 +19,12 @@ from __future__ import annotations
 import numpy as np
 import torch
 from torch import nn
-from tqdm.auto import trange
 
 from cdpc.data.arrays import Transitions
 from cdpc.data.firewall import TargetDataset
 from cdpc.data.preferences import PreferenceLabels
 from cdpc.losses import preference_loss
+from cdpc.models.fit import minimise
 from cdpc.models.normalizer import Checkpointed, Normalizer, as_tensor, check_last_dim
 
 
@@ -115,27 +115,18 @@ def train_reward_model(dataset: TargetDataset, labels: PreferenceLabels, *, iter
     episode_lengths = torch.as_tensor(np.array(dataset.episode_lengths))
 
     generator = torch.Generator().manual_seed(seed)  # CPU indices: the same stream on every device
-    optimizer = torch.optim.Adam(model.parameters(), lr=lr)
-    losses = np.empty(iterations)
-    model.train()
-    bar = trange(iterations, desc="reward model", disable=not progress)
-    for step in bar:
+    def batch_loss(_step: int) -> torch.Tensor:
         pairs = torch.randint(len(targets), (batch_pairs,), generator=generator)
         # Both episodes of every pair in one forward pass: [2B, T_max] rows, masked sums.
         episodes = torch.cat([first[pairs], second[pairs]])
         rows, mask = padded_episode_rows(episode_starts[episodes], episode_lengths[episodes])
         rows, mask = rows.to(model.device), mask.to(model.device)
         episode_returns = (model(features[rows]) * mask).sum(dim=1)
-        loss = preference_loss(episode_returns[:batch_pairs], episode_returns[batch_pairs:],
+        return preference_loss(episode_returns[:batch_pairs], episode_returns[batch_pairs:],
                                targets[pairs].to(model.device))
-        optimizer.zero_grad()
-        loss.backward()
-        optimizer.step()
-        losses[step] = loss.item()
-        if progress and step % 100 == 0:
-            bar.set_postfix(loss=f"{losses[step]:.4f}")
-    model.eval()
-    return model, losses
+
+    optimizer = torch.optim.Adam(model.parameters(), lr=lr)
+    return model, minimise(model, optimizer, iterations, batch_loss, desc="reward model", progress=progress)
 
 
 @torch.no_grad()

@@ -23,6 +23,7 @@ from cdpc.data.store import (
     DatasetError,
     DatasetMismatchError,
     check_metadata,
+    collect_dataset,
     read_record,
     write_dataset,
 )
@@ -35,5 +36,5 @@ __all__ = [
     "TEACHERS", "PreferenceLabels", "make_preferences",
     "fit_bradley_terry", "top_fraction", "win_rate_scores",
     "SourceDataset", "load_source_dataset",
-    "DatasetCorruptError", "DatasetError", "DatasetMismatchError", "check_metadata", "read_record", "write_dataset",
+    "DatasetCorruptError", "DatasetError", "DatasetMismatchError", "check_metadata", "collect_dataset", "read_record", "write_dataset",
 ]

@@ -43,7 +43,7 @@ from typing import Any, Iterable, Iterator, Sequence
 
 import numpy as np
 
-from cdpc.data.collect import Episode
+from cdpc.data.collect import Episode, collect_episodes, collection_params
 
 FORMAT = "cdpc-minari-dataset/1"
 SIDECAR = "cdpc.json"
@@ -102,6 +102,21 @@ def write_dataset(path: str | os.PathLike, episodes: Sequence[Episode], *, env_i
     finally:
         shutil.rmtree(staging_root, ignore_errors=True)
     return path
+
+
+def collect_dataset(path: str | os.PathLike, env_id: str, policy, *, domain: str, transitions: int,
+                    expert_ratio: float, seed: int, max_episode_steps: int = 0) -> tuple[list[Episode], dict]:
+    """Collect a stage's dataset with `policy` (`collect_episodes`) and write it at `path`.
+
+    domain: "source" or "target", recorded with the collection params in the metadata.
+    Returns the episodes and that metadata (what a reader checks the dataset against).
+    """
+    episodes = collect_episodes(env_id, policy, transitions=transitions, expert_ratio=expert_ratio, seed=seed,
+                                max_episode_steps=max_episode_steps)
+    metadata = {"domain": domain,
+                "params": collection_params(transitions, expert_ratio, seed, max_episode_steps)}
+    write_dataset(path, episodes, env_id=env_id, metadata=metadata)
+    return episodes, metadata
 
 
 def _check_same_shapes(episodes: Sequence[Episode]) -> None:

@@ -9,6 +9,7 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 
-from cdpc.envs.pairs import ENV_IDS, DomainPair, env_key, make_env, pair, pair_names  # noqa: E402
+from cdpc.envs.families import make_env, pair, pair_names  # noqa: E402
+from cdpc.envs.pairs import ENV_IDS, DomainPair, env_key  # noqa: E402
 
 __all__ = ["ENV_IDS", "DomainPair", "env_key", "make_env", "pair", "pair_names"]

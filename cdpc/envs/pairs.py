@@ -1,7 +1,8 @@
-"""Domain pairs: a source env, a target env, and the source reward as a torch function.
+"""The study's domain pairs as data: the pair table, and what a pair is (`DomainPair`).
 
-`pair(name)` is the one entry point later stages use. Each family module
-(`mujoco_pairs`, `robosuite_pairs`) contributes its pairs through a `pairs()` function.
+A leaf module: it imports no simulator, so params can be checked quickly. The family
+modules (`mujoco_pairs`, `robosuite_pairs`) build each family's envs and pairs from this
+table, and `cdpc.envs.families` finds the right one for a name (`make_env`, `pair`).
 """
 
 from __future__ import annotations
@@ -48,20 +49,8 @@ def task_envs(tasks) -> dict[str, dict[str, str]]:
 
 # Every env of every pair by its key, e.g. {"Reacher-3joints-v0": "cdpc/Reacher-3joints-v0"}.
 ENV_IDS: dict[str, str] = {env_key(i): i for ids in PAIR_ENV_IDS.values() for i in ids}
-_ROBOSUITE_ENV_IDS = frozenset(i for name in ROBOSUITE_PAIR_NAMES for i in PAIR_ENV_IDS[name])
-
-
-def make_env(env: str, **kwargs) -> gym.Env:
-    """gym.make an env of the study by id or key, registering its family first."""
-    env_id = ENV_IDS.get(env, env)
-    if env_id not in ENV_IDS.values():
-        raise KeyError(f"unknown env {env!r}; known envs: {', '.join(ENV_IDS)}")
-    if env_id in _ROBOSUITE_ENV_IDS:
-        from cdpc.envs import robosuite_pairs as family
-    else:
-        from cdpc.envs import mujoco_pairs as family
-    family.register_envs()
-    return gym.make(env_id, **kwargs)
+# Every env id -> its family ("mujoco", "robosuite"): the family module that registers it.
+ENV_FAMILIES: dict[str, str] = {i: family for family, source, target in PAIR_TABLE.values() for i in (source, target)}
 
 
 @dataclass(frozen=True)
@@ -82,17 +71,3 @@ class DomainPair:
     source_act_dim: int
     target_obs_dim: int
     target_act_dim: int
-
-
-def pair_names() -> tuple[str, ...]:
-    return PAIR_NAMES
-
-
-def pair(name: str) -> DomainPair:
-    if name not in PAIR_NAMES:
-        raise KeyError(f"unknown domain pair {name!r}; known pairs: {', '.join(PAIR_NAMES)}")
-    if name in MUJOCO_PAIR_NAMES:
-        from cdpc.envs import mujoco_pairs as family
-    else:
-        from cdpc.envs import robosuite_pairs as family
-    return family.pairs()[name]

@@ -5,6 +5,7 @@ Modules:
   decoder     StateDecoder φθ⁻¹ (LSTM, target→source) and StateEncoder φω (MLP, source→target)
   dynamics    EnsembleDynamics (members batched in one matmul a layer) and its training loop
   bc          BCPolicy (tanh-bounded MLP) and its training loop
+  fit         the minibatch loop of one loss (BC, the reward model of SAC-Off-RM)
   state_map   MLPMap: a per-step map between domains (the baselines' state and action maps)
 
 Every model here learns behind the reward firewall: it receives states and actions only.

@@ -12,8 +12,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
-from tqdm.auto import trange
 
+from cdpc.models.fit import minimise
 from cdpc.models.normalizer import Checkpointed, Normalizer, as_tensor, check_last_dim, inference_copy
 
 
@@ -106,22 +106,13 @@ def train_bc(policy: BCPolicy, states, actions, *, iterations: int, batch_size: 
         if weights.shape != (n,) or not torch.isfinite(weights).all() or (weights < 0).any() or weights.sum() <= 0:
             raise ValueError(f"weights must be [{n}] finite, ≥ 0 and not all 0, got shape {tuple(weights.shape)}")
 
-    optimizer = torch.optim.Adam(policy.parameters(), lr=lr, weight_decay=weight_decay)
-    losses = np.empty(iterations)
-    policy.train()
-    bar = trange(iterations, desc="bc", disable=not progress)
-    for step in bar:
+    def batch_loss(_step: int) -> torch.Tensor:
         if weights is None:
             rows = torch.randint(n, (batch_size,), generator=generator)
         else:
             rows = torch.multinomial(weights, batch_size, replacement=True, generator=generator)
         rows = rows.to(device)
-        loss = ((policy(states[rows]) - actions[rows]) ** 2).mean()
-        optimizer.zero_grad()
-        loss.backward()
-        optimizer.step()
-        losses[step] = loss.item()
-        if progress and step % 100 == 0:
-            bar.set_postfix(loss=f"{losses[step]:.4f}")
-    policy.eval()
-    return losses
+        return ((policy(states[rows]) - actions[rows]) ** 2).mean()
+
+    optimizer = torch.optim.Adam(policy.parameters(), lr=lr, weight_decay=weight_decay)
+    return minimise(policy, optimizer, iterations, batch_loss, desc="bc", progress=progress)
