@@ -9,6 +9,7 @@
 stages:
   gridworld:
     cmd: python -m cdpc.stage gridworld
+    meta: {default_minutes: 1.5}   # rough wall time, default profile (stage.check_inputs)
     deps:
       - notebooks/gridworld.py
       - cdpc                 # the whole library: see tests/test_code_deps.py
@@ -35,6 +36,7 @@ stages:
     foreach: ${experts.source_steps}
     do:
       cmd: python -m cdpc.stage expert_source ${key}
+      meta: {default_minutes: 13}   # rough wall time, default profile (stage.check_inputs)
       deps:
         - notebooks/expert.py
         - cdpc                 # the whole library: see tests/test_code_deps.py
@@ -68,6 +70,7 @@ stages:
     foreach: ${experts.target_steps}
     do:
       cmd: python -m cdpc.stage expert_target ${key}
+      meta: {default_minutes: 15}   # rough wall time, default profile (stage.check_inputs)
       deps:
         - notebooks/expert.py
         - cdpc                 # the whole library: see tests/test_code_deps.py
@@ -101,6 +104,7 @@ stages:
     foreach: ${experts.target_steps}
     do:
       cmd: python -m cdpc.stage data_target ${key}
+      meta: {default_minutes: 1.5}   # rough wall time, default profile (stage.check_inputs)
       deps:
         - notebooks/target_data.py
         - cdpc                 # the whole library: see tests/test_code_deps.py
@@ -125,6 +129,7 @@ stages:
     foreach: ${experts.source_steps}
     do:
       cmd: python -m cdpc.stage data_source ${key}
+      meta: {default_minutes: 1}   # rough wall time, default profile (stage.check_inputs)
       deps:
         - notebooks/source_data.py
         - cdpc                 # the whole library: see tests/test_code_deps.py
@@ -148,6 +153,7 @@ stages:
     foreach: ${study.tasks}
     do:
       cmd: python -m cdpc.study inputs ${key}
+      meta: {default_minutes: 0.1}   # rough wall time, default profile (stage.check_inputs)
       deps:
         - cdpc                 # the whole library: see tests/test_code_deps.py
         - data/experts/${item.source}/expert.zip
@@ -165,6 +171,7 @@ stages:
       task: ${study.tasks}
       seed: ${study.seeds}
     cmd: python -m cdpc.stage models ${item.task}/${item.seed}
+    meta: {default_minutes: 2.5}   # rough wall time, default profile (stage.check_inputs)
     deps:
       - notebooks/target_models.py
       - cdpc                 # the whole library: see tests/test_code_deps.py
@@ -188,6 +195,7 @@ stages:
       seed: ${study.seeds}
       variant: [cdpc, no_pref]
     cmd: python -m cdpc.stage decoder ${item.task}/${item.seed}/${item.variant}
+    meta: {default_minutes: 1.2}   # rough wall time, default profile (stage.check_inputs)
     deps:
       - notebooks/decoder.py
       - cdpc                 # the whole library: see tests/test_code_deps.py
@@ -210,6 +218,7 @@ stages:
       task: ${study.tasks}
       seed: ${study.seeds}
     cmd: python -m cdpc.stage evaluate ${item.task}/${item.seed}
+    meta: {default_minutes: 2.2}   # rough wall time, default profile (stage.check_inputs)
     deps:
       - notebooks/evaluate.py
       - cdpc                 # the whole library: see tests/test_code_deps.py
@@ -247,6 +256,7 @@ stages:
       task: ${study.tasks}
       seed: ${study.seeds}
     cmd: python -m cdpc.stage baselines ${item.task}/${item.seed}
+    meta: {default_minutes: 2.5}   # rough wall time, default profile (stage.check_inputs)
     deps:
       - notebooks/baselines.py
       - cdpc                 # the whole library: see tests/test_code_deps.py
@@ -274,6 +284,7 @@ stages:
       task: ${study.tasks}
       seed: ${study.seeds}
     cmd: python -m cdpc.stage sac_off_tr ${item.task}/${item.seed}
+    meta: {default_minutes: 1.5}   # rough wall time, default profile (stage.check_inputs)
     deps:
       - notebooks/sac_off_tr.py
       - cdpc                 # the whole library: see tests/test_code_deps.py
@@ -301,6 +312,7 @@ stages:
       task: ${study.tasks}
       seed: ${study.seeds}
     cmd: python -m cdpc.stage dcc ${item.task}/${item.seed}
+    meta: {default_minutes: 4.5}   # rough wall time, default profile (stage.check_inputs)
     deps: &correspondence_deps
       - notebooks/correspondence.py
       - cdpc                 # the whole library: see tests/test_code_deps.py
@@ -339,6 +351,7 @@ stages:
       task: ${study.tasks}
       seed: ${study.seeds}
     cmd: python -m cdpc.stage cmd ${item.task}/${item.seed}
+    meta: {default_minutes: 5.5}   # rough wall time, default profile (stage.check_inputs)
     deps: *correspondence_deps
     params:
       - cmd
@@ -370,6 +383,7 @@ stages:
 
   dcc_check:          # DCC and CMD where there is no CII: Reacher as its own target, coordinates permuted
     cmd: python -m cdpc.stage dcc_check
+    meta: {default_minutes: 3.5}   # rough wall time, default profile (stage.check_inputs)
     deps:
       - notebooks/dcc_check.py
       - cdpc                 # the whole library: see tests/test_code_deps.py
@@ -396,6 +410,7 @@ stages:
       task: ${study.tasks}
       seed: ${study.seeds}
     cmd: python -m cdpc.stage cat_tr ${item.task}/${item.seed}
+    meta: {default_minutes: 4.4}   # rough wall time, default profile (stage.check_inputs)
     deps:
       - notebooks/cat_tr.py
       - cdpc                 # the whole library: see tests/test_code_deps.py
@@ -434,6 +449,7 @@ stages:
       task: ${study.tasks}
       seed: ${study.seeds}
     cmd: python -m cdpc.stage naive_cdpc ${item.task}/${item.seed}
+    meta: {default_minutes: 2}   # rough wall time, default profile (stage.check_inputs)
     deps:
       - notebooks/naive_cdpc.py
       - cdpc                 # the whole library: see tests/test_code_deps.py
@@ -470,6 +486,7 @@ stages:
     foreach: ${study.tasks}
     do:
       cmd: python -m cdpc.stage cdpc_figures ${key}
+      meta: {default_minutes: 0.5}   # rough wall time, default profile (stage.check_inputs)
       deps:
         - notebooks/cdpc_figures.py
         - cdpc                 # the whole library: see tests/test_code_deps.py
@@ -501,6 +518,7 @@ stages:
       seed: ${sweeps.planner_noise.seeds}
       value: ${sweeps.planner_noise.values}
     cmd: python -m cdpc.stage sweep_planner planner_noise/${item.task}/${item.seed}/${item.value}
+    meta: {default_minutes: 0.3}   # rough wall time, default profile (stage.check_inputs)
     deps: &sweep_deps
       - notebooks/sweep_planner.py
       - cdpc                 # the whole library: see tests/test_code_deps.py
@@ -528,6 +546,7 @@ stages:
       seed: ${sweeps.planner_init_std.seeds}
       value: ${sweeps.planner_init_std.values}
     cmd: python -m cdpc.stage sweep_planner planner_init_std/${item.task}/${item.seed}/${item.value}
+    meta: {default_minutes: 0.3}   # rough wall time, default profile (stage.check_inputs)
     deps: *sweep_deps
     params:
       - sweeps.planner_init_std.key
@@ -548,6 +567,7 @@ stages:
     foreach: ${sweeps}
     do:
       cmd: python -m cdpc.stage sweep_figures ${key}
+      meta: {default_minutes: 0.2}   # rough wall time, default profile (stage.check_inputs)
       deps:
         - notebooks/sweep_figures.py
         - cdpc                 # the whole library: see tests/test_code_deps.py
