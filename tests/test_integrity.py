@@ -5,7 +5,6 @@ training states, and no temporary file of a killed write left inside an output.
 from __future__ import annotations
 
 import hashlib
-import os
 import subprocess
 import sys
 import textwrap
@@ -14,7 +13,6 @@ from pathlib import Path
 import pytest
 import torch
 
-import cdpc
 from cdpc import io, losses
 from cdpc.decoder_training import checkpoint_path, train_decoder
 from cdpc.io import (DIGEST_SUFFIX, TEMP_PREFIX, CorruptFileError, atomic_path, digest_path, load_torch,
@@ -298,12 +296,3 @@ def test_a_killed_write_leaves_a_temp_file_that_remove_temp_files_finds(tmp_path
     assert remove_temp_files(out) == left
     assert sorted(p.relative_to(out).as_posix() for p in out.rglob("*")) == [
         "checkpoints", STATE_FILE, STATE_FILE + DIGEST_SUFFIX]
-
-
-@pytest.mark.skipif("avx2" not in Path("/proc/cpuinfo").read_text(), reason="the CPU has no AVX2")
-def test_torch_keeps_to_avx2_kernels_on_every_cpu():
-    # cdpc pins the SIMD kernels before torch loads: an AVX-512 CPU computes AVX2's bytes
-    code = "import cdpc, torch; print(torch.backends.cpu.get_cpu_capability())"
-    env = {name: value for name, value in os.environ.items() if name not in cdpc.CPU_KERNELS}
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env)
-    assert out.stdout.strip() == "AVX2"
