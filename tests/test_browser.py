@@ -43,6 +43,11 @@ def test_the_gridworld_notebook_runs_in_jupyterlab(chromium_installed, tmp_path)
     assert browser.settings_problem() is None, browser.settings_problem()
     project = browser.copy_project(tmp_path / "project")
     notebook = project / "notebooks" / "gridworld.py"
+    # a class runs the defaults (about a minute of CPU); here a shorter learning section will do:
+    # the same cells, figures and widget, a quarter of the suite's time
+    lesson = notebook.read_text()
+    assert "n_inits = 50\n" in lesson and "steps = 2000\n" in lesson, "the parameters cell changed: update this test"
+    notebook.write_text(lesson.replace("n_inits = 50\n", "n_inits = 4\n").replace("steps = 2000\n", "steps = 200\n"))
     source, written = notebook.read_bytes(), notebook.stat().st_mtime_ns
     tracked = results(project)
     code_cells = sum(cell.cell_type == "code" for cell in jupytext.read(notebook).cells)
