@@ -27,9 +27,12 @@ $(STAMP): pyproject.toml requirements.lock scripts/install_system_deps.sh script
 setup: $(STAMP)
 
 ## The main job: the whole pipeline on the profile in params.yaml (default: laptop scale).
-## params.yaml is checked first: a bad value stops here in one line, before DVC (which
-## would fail unclearly on some, e.g. a string for a list) removes any stage's outputs.
+## Checked first, each in one line: that no other DVC command runs here (DVC's own refusal
+## names one locked file, scripts/check_dvc_idle.py names the stages), then params.yaml (a bad
+## value stops before DVC, which fails unclearly on some, e.g. a string for a list).
+CHECK_IDLE := $(BIN)/python scripts/check_dvc_idle.py
 repro: $(STAMP)
+	$(CHECK_IDLE)
 	$(BIN)/python -m cdpc.config check
 	$(BIN)/dvc repro
 
@@ -48,8 +51,10 @@ lab: $(STAMP)
 
 ## Run the pipeline as a DVC experiment with a profile's overrides.
 smoke: $(STAMP)
+	$(CHECK_IDLE)
 	$(BIN)/cdpc-profile smoke
 paper: $(STAMP)
+	$(CHECK_IDLE)
 	$(BIN)/cdpc-profile paper
 
 clean-venv:

@@ -48,7 +48,7 @@ stages:
         - experts.sac
         - experts.source_steps.${key}
       outs:
-        - data/experts/${key}:       # checkpoints live in .cdpc/work (see cdpc/experts.py)
+        - data/experts/${key}:       # checkpoints live in .cdpc/experts/ENV/<settings digest>/ (notebooks/expert.py)
             persist: true
         - data/notebooks/expert_source/${key}.ipynb:
             persist: true
@@ -82,7 +82,7 @@ stages:
         - experts.sac
         - experts.target_steps.${key}
       outs:
-        - data/experts/${key}:       # checkpoints live in .cdpc/work (see cdpc/experts.py)
+        - data/experts/${key}:       # checkpoints live in .cdpc/experts/ENV/<settings digest>/ (notebooks/expert.py)
             persist: true
         - data/notebooks/expert_target/${key}.ipynb:
             persist: true
@@ -591,6 +591,32 @@ stages:
         - metrics/sweeps/${key}.csv:
             cache: false
             persist: true
+
+  claims:             # the study's headline: each claim of the paper, holds / does not hold / not tested
+    cmd: python -m cdpc.stage claims
+    meta: {default_minutes: 0.3}   # rough wall time, default profile (stage.check_inputs)
+    deps:
+      - notebooks/claims.py
+      - cdpc                 # the whole library: see tests/test_code_deps.py
+      - metrics/cdpc         # every method's per-seed returns and accuracies, of every task
+      - metrics/gridworld.json
+      - metrics/gridworld_runs.csv
+    params:
+      - study.tasks
+      - study.seeds
+    outs:
+      - data/notebooks/claims.ipynb:
+          persist: true
+      - figures/claims:
+          cache: false
+          persist: true
+    metrics:
+      - metrics/claims.json:
+          cache: false
+          persist: true
+      - metrics/claims.csv:
+          cache: false
+          persist: true
 
 plots:
   - gridworld training loss:

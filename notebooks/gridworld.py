@@ -545,7 +545,9 @@ display(Markdown(f"""
 #
 # <details><summary>Answer</summary>
 #
-# No. φ_β swaps exactly those two cells and leaves the start and the goal in place, so a
+# No. Of the cells that carry reward, φ_β moves only the treasure (it swaps it with the
+# top-right corner, as it swaps every cell with its mirror across the diagonal) and leaves the
+# start and the goal in place, so a
 # trajectory that avoids both decodes, under φ_β, to a path with the same rewards at the same
 # steps as under the truth: every such pair scores alike under both decoders, and L_pref cannot
 # tell them apart. (The start-to-goal paths that avoid both even have equal returns, so the

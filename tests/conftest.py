@@ -20,10 +20,16 @@ import functools
 import shutil
 from pathlib import Path
 
+import matplotlib
 import pytest
 import yaml
 
 from cdpc import config
+
+# Figures drawn in the tests' own process stay off-screen, whatever display the machine has.
+# Not through MPLBACKEND: the notebooks' kernels inherit the environment, and ipykernel picks
+# its inline backend only where MPLBACKEND is unset.
+matplotlib.use("Agg")
 
 ROOT = Path(__file__).resolve().parents[1]
 PROJECT_FILES = ["dvc.yaml", "profiles", "notebooks", "cdpc", ".dvc/config"]

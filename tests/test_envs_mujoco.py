@@ -3,6 +3,7 @@ set_state and batched simulation (cdpc.envs.mujoco_pairs and the modules it uses
 
 from __future__ import annotations
 
+import ast
 import os
 import subprocess
 import sys
@@ -397,7 +398,7 @@ def test_the_pair_table_imports_no_simulator():
     code = ("import sys, cdpc.envs.pairs, cdpc.config; "
             "print(sorted(m for m in sys.modules if m.startswith(('cdpc.envs.', 'mujoco', 'robosuite'))))")
     loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-    assert eval(loaded) == ["cdpc.envs.families", "cdpc.envs.pairs"]
+    assert ast.literal_eval(loaded) == ["cdpc.envs.families", "cdpc.envs.pairs"]
 
 
 def test_make_env_by_key_and_unknown_env():

@@ -393,9 +393,11 @@ def test_explorer_renders_at_once_and_on_every_change(world, lesson):
     import re
 
     import ipywidgets as widgets
+    import matplotlib.pyplot as plt
 
     from cdpc import gridworld_explorer as gx
 
+    open_before = set(plt.get_fignums())  # other tests' figures, in the same process
     paths, pairs, decodings = lesson
     parts = _widgets(gx.explorer(world, decodings, paths, pairs, trajectory=2))
     assert isinstance(parts["decoder"], widgets.Dropdown) and parts["decoder"].options == gx.DECODER_CHOICES
@@ -413,6 +415,4 @@ def test_explorer_renders_at_once_and_on_every_change(world, lesson):
     parts["trajectory"].value = 0
     assert shown().splitlines()[0] == gx.summary_line(world, decodings["random"], paths[0])
     assert re.fullmatch(r"source return: [\d.]+, DCC loss: [\d.]+", shown().splitlines()[0])
-    import matplotlib.pyplot as plt
-
-    assert not plt.get_fignums()  # every figure closed
+    assert set(plt.get_fignums()) <= open_before  # every figure of the explorer closed

@@ -271,6 +271,15 @@ def test_a_missing_section_is_named_with_what_it_is(raw, section):
     assert config.section_summary(config.SECTIONS[section]) in message
 
 
+@pytest.mark.parametrize("section, first_line", [
+    ("gridworld", "The CII gridworld of Fig. 1 / App. A (stage `gridworld`)."),
+    ("sweeps", "Sweeps on validation episodes (stages sweep_<name>@TASK-SEED-VALUE")])
+def test_a_missing_section_message_quotes_its_description(raw, section, first_line):
+    """The summary written out, for a dataclass section and for the sweeps (NamedEntries)."""
+    del raw[section]
+    assert first_line in _error(raw)
+
+
 def test_parse_names_a_non_mapping_top_level():
     assert "top level must be a mapping of sections" in _error(["gridworld"])
     assert "holds no parameters" in _error(None)
@@ -305,7 +314,8 @@ def test_make_repro_checks_params_before_dvc():
         if not line.startswith("\t"):
             break
         recipe.append(line.strip())
-    assert recipe == ["$(BIN)/python -m cdpc.config check", "$(BIN)/dvc repro"]
+    # the lock check (tests/test_dvc_idle.py), then the params, then DVC
+    assert recipe == ["$(CHECK_IDLE)", "$(BIN)/python -m cdpc.config check", "$(BIN)/dvc repro"]
 
 
 @pytest.fixture

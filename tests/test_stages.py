@@ -117,7 +117,7 @@ def test_dvc_repro_is_incremental(project_copy):
     for cmd in (["git", "init", "-q"], ["git", "add", "-A"], ["git", "commit", "-qm", "init"]):
         subprocess.run(cmd, cwd=project, check=True, env=env)
     first = _dvc(project, "repro")
-    for name in (*CORE_STAGES, *CDPC_STAGES, *SWEEP_STAGES, *SWEEP_FIGURES):
+    for name in (*CORE_STAGES, *CDPC_STAGES, *SWEEP_STAGES, *SWEEP_FIGURES, "claims"):
         assert f"Running stage '{name}'" in first, name
     for fig in ("fig6_decoder_performance", "fig6_decoder_performance_all", "fig7_without_preferences",
                 "fig8_preference_accuracy", "fig8_preference_accuracy_all", "fig12_naive_cdpc", "planners"):
@@ -137,16 +137,17 @@ def test_dvc_repro_is_incremental(project_copy):
     # A comment reruns nothing...
     (project / "params.yaml").write_text(text + "# a note\n")
     assert "Running stage" not in _dvc(project, "repro")
-    # ...a planner param reruns the stages that plan, and the figures, only...
+    # ...a planner param reruns the stages that plan, the figures and the claims table only...
     (project / "params.yaml").write_text(text.replace("samples: 8", "samples: 9"))
     rerun = _dvc(project, "repro")
-    assert all(f"Running stage '{name}'" in rerun for name in PLANNER_STAGES)
-    assert rerun.count("Running stage") == len(PLANNER_STAGES)
-    # ...a gridworld param reruns the gridworld only...
+    assert all(f"Running stage '{name}'" in rerun for name in (*PLANNER_STAGES, "claims"))
+    assert rerun.count("Running stage") == len(PLANNER_STAGES) + 1
+    # ...a gridworld param reruns the gridworld and the claims table only...
     text = text.replace("samples: 8", "samples: 9").replace("n_inits: 2\n", "n_inits: 3\n")
     (project / "params.yaml").write_text(text)
     rerun = _dvc(project, "repro")
-    assert "Running stage 'gridworld'" in rerun and rerun.count("Running stage") == 1
+    assert "Running stage 'gridworld'" in rerun and "Running stage 'claims'" in rerun
+    assert rerun.count("Running stage") == 2
     # ...and a teacher param reruns the target data and what learns from it, never the experts.
     # The data stage runs for real; what learns from it is read off `dvc status` instead of
     # rerun (its 11 stages would take minutes).

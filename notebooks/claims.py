@@ -1,0 +1,303 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#   kernelspec:
+#     display_name: Python (cdpc)
+#     language: python
+#     name: cdpc
+# ---
+
+# %% [markdown]
+# # The paper's claims, measured here
+#
+# Each empirical claim of the paper, with its own words, the comparison it implies, what this
+# study measured for it and a verdict: **holds**, **does not hold**, or **not tested** (what
+# would test it). A claim that fails here is a result like one that holds.
+#
+# The rules, fixed before reading any number:
+# - *"X beats Y"* holds on a task when the paired difference X − Y over the same initial
+#   states has a 95% interval above 0. Every method of a task was evaluated on the same
+#   initial states and seeds, so the difference is taken per (seed, initial state); its
+#   interval comes from a **crossed bootstrap** that resamples the learning seeds and the
+#   initial states, both with replacement, so it covers the spread of both. A claim against
+#   several methods holds when it holds against each.
+# - *"X is comparable to or better than Y"* holds unless X − Y's interval lies below 0.
+# - Preference accuracy is per decoder and seed (the same held-out pairs for every decoder):
+#   its paired difference gets a 95% t-interval over seeds, so it needs two seeds at least.
+# - The gridworld is exact where it can be (enumerating decoders) and otherwise compares
+#   recovery counts over training runs with Fisher's exact test (p < 0.05).
+#
+# Everything is read from the metrics of the stages that ran: no model runs here.
+
+# %% tags=["parameters"]
+tasks = {"reacher-3joints": {"source": "Reacher-obsreward-v0", "target": "Reacher-3joints-v0"}}  # study.tasks
+seeds = [0, 1, 2]
+
+# %%
+from cdpc.stage import check_inputs
+
+check_inputs("claims")  # by hand: a missing input names the `dvc repro` target that makes it
+
+# %%
+import json
+
+import numpy as np
+import pandas as pd
+from IPython.display import Markdown, display
+from scipy import stats
+
+from cdpc import config, methods, plots, results
+from cdpc.io import write_json, write_text
+from cdpc.paths import output_root, project_root
+from cdpc.results import StageResults
+from cdpc.study import TaskFiles
+
+config.validate_study(tasks, seeds)
+tasks = list(tasks)  # the task names; their envs are the pair table's (checked above)
+root = project_root()
+out_root = output_root(root)
+plots.apply_style()
+BOOTSTRAP_REPS, BOOTSTRAP_SEED = 10_000, 0
+
+# %% [markdown]
+# ## The paired statistics
+
+# %%
+def crossed_bootstrap(differences: np.ndarray, reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED):
+    """Mean and 95% percentile interval of differences[seeds, initial states], resampling both axes.
+
+    One draw picks seeds and initial states with replacement, independently, and keeps their
+    crossing: a seed drawn twice brings all its initial states twice, as a second learning run
+    would. The same draws serve every comparison (one generator, reseeded per call).
+    """
+    rng = np.random.default_rng(seed)
+    n_seeds, n_states = differences.shape
+    seed_draws = rng.integers(0, n_seeds, size=(reps, n_seeds))
+    state_draws = rng.integers(0, n_states, size=(reps, n_states))
+    means = differences[seed_draws[:, :, None], state_draws[:, None, :]].mean(axis=(1, 2))
+    low, high = np.quantile(means, [0.025, 0.975])
+    return float(differences.mean()), float(low), float(high)
+
+
+def seed_t_interval(differences: np.ndarray):
+    """Mean and 95% t-interval over seeds of per-seed differences (NaNs with fewer than two)."""
+    mean = float(np.mean(differences))
+    if len(differences) < 2:
+        return mean, float("nan"), float("nan")
+    half = stats.t.ppf(0.975, len(differences) - 1) * stats.sem(differences)
+    return mean, mean - half, mean + half
+
+
+def task_returns(task: str) -> dict[str, np.ndarray]:
+    """Every method's final true return of `task`, as [seeds, initial states], from the stages that ran."""
+    files = TaskFiles(root, task)
+    stages = [s for s in results.STAGES if all(StageResults(files, seed, s).exists() for seed in seeds)]
+    table = pd.concat([StageResults(files, seed, s).read_returns().assign(seed=seed) for s in stages for seed in seeds])
+    return {m: g.pivot(index="seed", columns="episode", values="return").loc[seeds].to_numpy()
+            for m, g in table.groupby("method", sort=False)}
+
+
+def task_accuracies(task: str) -> dict[str, np.ndarray]:
+    """Each decoder's held-out preference accuracy of `task`, one per seed (decoders found for every seed)."""
+    files = TaskFiles(root, task)
+    stages = [s for s in results.STAGES if all(StageResults(files, seed, s).exists() for seed in seeds)]
+    found: dict[str, list[float]] = {}
+    for seed in seeds:
+        for s in stages:
+            for m, row in StageResults(files, seed, s).read_metrics()["methods"].items():
+                if m in methods.decoders() and "preference_accuracy" in row:
+                    found.setdefault(m, []).append(row["preference_accuracy"])
+    return {m: np.array(v) for m, v in found.items() if len(v) == len(seeds)}
+
+# %% [markdown]
+# ## The claims
+#
+# Each claim: the paper's words and where they are, and the comparison (`better`: CDPC beats
+# each method; `comparable`: CDPC is not below it; `accuracy`: CDPC's decoder keeps more
+# held-out preferences). Then the claims this study does not measure yet, with the work that would.
+
+# %%
+PAPER_TASKS = "HalfCheetah-3legs, Walker-head, IIWA Lift / Door / NutAssemblyRound"
+TASK_CLAIMS = [
+    dict(id="beats_unsupervised_cdrl", where="§6.2, Fig. 5",
+         paper="DCC and CMD perform relatively poorly ... they suffer from the identifiability issue",
+         kind="better", others=["dcc", "cmd"]),
+    dict(id="beats_offline_rl_with_reward", where="§1, §6.2, Fig. 5",
+         paper="superior sample efficiency ... even when compared to the baselines with true reward information",
+         kind="better", others=["sac_off_tr", "sac_off_rm"]),
+    dict(id="beats_filtered_bc", where="§6.1, Fig. 5",
+         paper="CDPC demonstrates greater efficiency compared to the baseline methods (%BC among them)",
+         kind="better", others=["bc_top_10", "bc_top_20", "bc_top_50"]),
+    dict(id="comparable_to_cat_tr", where="§6.2, Fig. 11",
+         paper="comparable or better cross-domain performance than CAT-TR, which has access to the true reward",
+         kind="comparable", others=["cat_tr"]),
+    dict(id="decoder_beats_cdrl_decoders", where="§6.2, Fig. 6",
+         paper="higher total rewards than all the other CDRL methods, even than CAT-TR with true reward signals",
+         kind="better", others=["mpc_dcc", "mpc_cmd", "mpc_cat_tr"]),
+    dict(id="preference_loss_matters", where="§6.2, Fig. 7",
+         paper="trained with preference consistency loss yields noticeably improved results compared to ... without",
+         kind="better", others=["cdpc_no_pref"]),
+    dict(id="higher_preference_accuracy", where="§6.2, Fig. 8",
+         paper="the CDPC decoder is significantly better in achieving preference consistency",
+         kind="accuracy", others=["dcc", "cmd", "cat_tr"]),
+    dict(id="naive_method_poor", where="App. B, Fig. 12",
+         paper="Performance of naive method is poor and unstable",
+         kind="better", others=["naive_cdpc"]),
+]
+NOT_TESTED = [
+    dict(id="faster_stable_decoder_curves", where="§1, Fig. 6",
+         paper="faster and more stable learning curves in training the state decoder than the other CDRL methods",
+         needs="a curve statistic on a common axis (issue 14)"),
+    dict(id="dataset_size", where="Fig. 5, Fig. 16",
+         paper="greater efficiency ... across various dataset sizes", needs="a |D_tar| sweep (issue 14, Fig. 5)"),
+    dict(id="expert_share", where="§6.2, Fig. 9",
+         paper="CDPC is not very sensitive to the data quality", needs="an expert-share sweep α (issue 14, Fig. 9)"),
+    dict(id="flipped_labels", where="§6.2, Fig. 10",
+         paper="CDPC still can learn successfully when ... preference labels are scrambled",
+         needs="a label-flip sweep β (issue 14, Fig. 10)"),
+    dict(id="domain_similarity", where="§6.2, Fig. 11",
+         paper="reliably achieve cross-domain transfer despite the slight decrease ... with the number of joints",
+         needs="reacher-4/5/6joints in study.tasks (issue 14, Fig. 11)"),
+    dict(id="noisy_dynamics", where="App. F.1, Table 3",
+         paper="the performance of CDPC is only slightly affected ... superior to SAC-Off-TR",
+         needs="model noise in the planner (issue 14, Table 3)"),
+    dict(id="other_families", where="abstract, §6",
+         paper="effective and data-efficient knowledge transfer across domains, outperforming state-of-the-art CDRL",
+         needs=f"the other tasks ({PAPER_TASKS}; issue 16)"),
+    dict(id="cross_task_same_robot", where="App. F.3, Fig. 16–18",
+         paper="transfer between different tasks within the same robotic environment",
+         needs="halfcheetah-stand and panda-stack-pickplace (issue 16)"),
+]
+
+# %% [markdown]
+# ## The gridworld: the identifiability issue and preferences (Fig. 1, App. A)
+
+# %%
+grid = json.loads((root / "metrics" / "gridworld.json").read_text())
+runs = pd.read_csv(root / "metrics" / "gridworld_runs.csv")
+recovered = runs.assign(true=runs["outcome"] == "true correspondence").groupby("method")["true"].agg(["sum", "count"])
+(cdpc_true, cdpc_runs), (dcc_true, dcc_runs) = recovered.loc["CDPC"], recovered.loc["DCC"]
+fisher_p = float(stats.fisher_exact([[cdpc_true, cdpc_runs - cdpc_true], [dcc_true, dcc_runs - dcc_true]],
+                                    alternative="greater").pvalue)
+gridworld_rows = [
+    dict(claim="cii_exists", task="gridworld", where="§4, Fig. 1, App. A",
+         paper="identifying the better decoder based only on dynamics cycle consistency loss appears infeasible",
+         comparison="≥ 2 decoders of zero DCC loss with different returns, and DCC-only training lands on a wrong one",
+         evidence=(f"{grid['zero_dcc_loss_decoders']} zero-loss decoders of {grid['decoders']}; "
+                   f"{dcc_runs - dcc_true} of {dcc_runs} DCC-only runs end on the CII twin"),
+         verdict="holds" if grid["zero_dcc_loss_decoders"] >= 2 and dcc_true < dcc_runs else "does not hold"),
+    dict(claim="fig1_pair_has_zero_dcc_loss", task="gridworld", where="Fig. 1",
+         paper="both ensuring transitions via π_src with zero dynamics cycle consistency loss",
+         comparison="the policy form of the DCC loss (Eq. 3) is 0 for both φα and φβ",
+         evidence=(f"φα {grid['policy_dcc_loss_phi_alpha']:g}, φβ {grid['policy_dcc_loss_phi_beta']:g} "
+                   f"(returns {grid['return_phi_alpha']:g} and {grid['return_phi_beta']:g})"),
+         verdict="holds" if grid["policy_dcc_loss_phi_alpha"] == 0 == grid["policy_dcc_loss_phi_beta"]
+         else "does not hold"),
+    dict(claim="preferences_resolve_cii", task="gridworld", where="abstract, §5.1",
+         paper="pairwise trajectory preferences in the target domain as weak supervision",
+         comparison="exactly one zero-DCC-loss decoder keeps every preference, and DCC + L_pref recovers the truth "
+                    "more often than DCC alone (Fisher, p < 0.05)",
+         evidence=(f"{grid['preference_consistent_among_zero_loss']} consistent among the zero-loss ones; "
+                   f"recovered {cdpc_true}/{cdpc_runs} vs {dcc_true}/{dcc_runs}, p = {fisher_p:.2g}"),
+         verdict="holds" if grid["preference_consistent_among_zero_loss"] == 1 and fisher_p < 0.05
+         else "does not hold"),
+]
+display(pd.DataFrame(gridworld_rows)[["claim", "evidence", "verdict"]])
+
+# %% [markdown]
+# ## Each task: CDPC against every method, paired
+
+# %%
+def measure(claim: dict, task: str, returns: dict, accuracies: dict) -> tuple[dict, list[dict]]:
+    """One claim on one task: its row of the table and its paired differences CDPC − X, one per X."""
+    accuracy = claim["kind"] == "accuracy"
+    values = accuracies if accuracy else returns
+    pairs = []
+    for other in claim["others"]:
+        if "cdpc" not in values or other not in values:
+            continue  # that method's stage has not run for every seed
+        differences = values["cdpc"] - values[other]
+        mean, low, high = seed_t_interval(differences) if accuracy else crossed_bootstrap(differences)
+        states = None if accuracy else differences.shape[1]
+        pairs.append(dict(claim=claim["id"], task=task, kind=claim["kind"], other=other, mean=mean, low=low,
+                          high=high, passed=bool(high >= 0 if claim["kind"] == "comparable" else low > 0),
+                          states=states, states_won=None if accuracy else int((differences.mean(axis=0) > 0).sum())))
+    if len(pairs) < len(claim["others"]):
+        verdict, evidence = "not tested", "a method's stage did not run for every seed"
+    elif any(np.isnan(p["low"]) for p in pairs):
+        verdict, evidence = "not tested", "one seed: no interval over seeds"
+    else:
+        verdict = "holds" if all(p["passed"] for p in pairs) else "does not hold"
+        label = (lambda m: methods.METHODS[m].decoder) if accuracy else (lambda m: methods.METHODS[m].label)
+        evidence = "; ".join(f"− {label(p['other'])}: {p['mean']:+.3g} [{p['low']:+.3g}, {p['high']:+.3g}]"
+                             + (f", {p['states_won']}/{p['states']} states" if p["states"] else "") for p in pairs)
+        evidence = ("accuracy CDPC " if accuracy else "return CDPC ") + evidence
+    comparison = {"better": "CDPC − X > 0", "comparable": "CDPC − X not < 0",
+                  "accuracy": "accuracy CDPC − X > 0"}[claim["kind"]] + " for X in " + ", ".join(claim["others"])
+    return (dict(claim=claim["id"], task=task, where=claim["where"], paper=claim["paper"], comparison=comparison,
+                 evidence=evidence, verdict=verdict), pairs)
+
+
+task_rows, paired = [], []
+for task in tasks:
+    returns, accuracies = task_returns(task), task_accuracies(task)
+    for claim in TASK_CLAIMS:
+        row, pairs = measure(claim, task, returns, accuracies)
+        task_rows.append(row)
+        paired.extend(pairs)
+paired = pd.DataFrame(paired)
+display(paired.round(3))
+
+# %% [markdown]
+# The paired differences of final return, as a figure: CDPC minus each method, right of 0 in
+# CDPC's favour.
+
+# %%
+fig_dir = out_root / "figures" / "claims"
+fig_dir.mkdir(parents=True, exist_ok=True)
+for task in tasks:
+    rows = paired[(paired["task"] == task) & (paired["kind"] != "accuracy")].drop_duplicates("other")
+    if rows.empty:
+        continue
+    # the close calls in a zoomed panel: the naive method and DCC are tens of return points behind
+    close = rows[rows["low"] < 3.0]
+    pad = 0.05 * (close["high"].max() - close["low"].min()) if len(close) >= 2 else 0.0
+    zoom = (min(close["low"].min(), 0.0) - pad, close["high"].max() + pad) if len(close) >= 2 else None
+    fig = plots.plot_method_intervals(
+        rows.rename(columns={"other": "method"}), f"{task}: CDPC minus each method, final true return",
+        "CDPC − method (final return)", zoom=zoom,
+        reference={"no difference": 0.0},
+        note=f"mean over {len(seeds)} seeds × {int(rows['states'].iloc[0])} shared initial states; "
+             "95% crossed bootstrap over seeds and initial states")
+    plots.show(fig, fig_dir / f"paired_differences_{task}")
+
+# %% [markdown]
+# ## The table
+
+# %%
+untested = [dict(claim=c["id"], task="—", where=c["where"], paper=c["paper"], comparison="—",
+                 evidence=f"needs {c['needs']}", verdict="not tested") for c in NOT_TESTED]
+table = pd.DataFrame(gridworld_rows + task_rows + untested)[
+    ["claim", "task", "where", "paper", "comparison", "evidence", "verdict"]]
+# the readable table (README, figures/claims/claims.md); claims.csv keeps every column
+markdown = table[["claim", "task", "where", "verdict", "evidence"]].to_markdown(index=False)
+display(Markdown(markdown))
+counts = table["verdict"].value_counts().to_dict()
+print(counts)
+
+# %%
+metrics_dir = out_root / "metrics"
+metrics_dir.mkdir(parents=True, exist_ok=True)
+write_text(metrics_dir / "claims.csv", table.to_csv(index=False))
+write_text(fig_dir / "claims.md", markdown + "\n")
+write_json(metrics_dir / "claims.json", {
+    "tasks": tasks, "seeds": seeds, "bootstrap": {"reps": BOOTSTRAP_REPS, "seed": BOOTSTRAP_SEED},
+    "verdict_counts": {v: int(counts.get(v, 0)) for v in ("holds", "does not hold", "not tested")},
+    "verdicts": {f"{row.claim}@{row.task}": row.verdict for row in table.itertuples()},
+    "paired_differences": {f"{row.claim}@{row.task}:{row.other}": {"mean": row.mean, "low": row.low, "high": row.high}
+                           for row in paired.itertuples()},
+})
