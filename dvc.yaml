@@ -618,6 +618,19 @@ stages:
           cache: false
           persist: true
 
+  morphologies:       # Fig. 4: every pair's source and target env, as the pipeline's envs render them
+    cmd: python -m cdpc.stage morphologies
+    meta: {default_minutes: 1}   # rough wall time, default profile (stage.check_inputs)
+    deps:
+      - notebooks/morphologies.py
+      - cdpc                 # the whole library: see tests/test_code_deps.py
+    outs:
+      - data/notebooks/morphologies.ipynb:
+          persist: true
+      - figures/morphologies:
+          cache: false
+          persist: true
+
 plots:
   - gridworld training loss:
       template: linear
