@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -19,7 +20,7 @@ import pytest
 
 from cdpc import stage
 from cdpc.stage import GuardedOutputs
-from conftest import ROOT
+from conftest import ROOT, make_project_copy
 
 TINY = {"gridworld": {"n_inits": 2, "steps": 20}}
 
@@ -40,11 +41,19 @@ def plant(project: Path, code: str) -> None:
     notebook.write_text(notebook.read_text() + f"\n# %%\n{code}\n")
 
 
-@pytest.fixture
-def gridworld_done(project_copy):
-    """A project copy whose gridworld stage has run once: (project, its outputs' snapshot)."""
-    project = project_copy(profile="smoke", overrides=TINY)
+@pytest.fixture(scope="module")
+def gridworld_built(tmp_path_factory):
+    """A project copy whose gridworld stage has run, once per module (a run is ~30 s)."""
+    project = make_project_copy(tmp_path_factory.mktemp("gridworld_built"), profile="smoke", overrides=TINY)
     stage.run("gridworld", root=project)
+    return project
+
+
+@pytest.fixture
+def gridworld_done(gridworld_built, tmp_path):
+    """A copy of its own of that project: (project, its outputs' snapshot)."""
+    project = tmp_path / "project"
+    shutil.copytree(gridworld_built, project, symlinks=True)
     return project, snapshot(project)
 
 

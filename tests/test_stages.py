@@ -31,9 +31,10 @@ CDPC_STAGES = ("models@reacher-3joints-0", "decoder@reacher-3joints-0-cdpc", "de
 SWEEP_STAGES = ("sweep_planner_noise@reacher-3joints-0-0.0", "sweep_planner_noise@reacher-3joints-0-0.1",
                 "sweep_planner_init_std@reacher-3joints-0-0.1")
 SWEEP_FIGURES = ("sweep_figures@planner_noise", "sweep_figures@planner_init_std")
-# the stages that read the planner's params (mpc): CDPC's evaluation and every baseline with a state decoder
+# the stages that read the planner's params (mpc): CDPC's evaluation, every baseline with a
+# state decoder and the sweeps' conditions (the figures read only their outputs)
 PLANNER_STAGES = ("evaluate@reacher-3joints-0", "dcc@reacher-3joints-0", "cmd@reacher-3joints-0",
-                  "cat_tr@reacher-3joints-0", "cdpc_figures@reacher-3joints", *SWEEP_STAGES, *SWEEP_FIGURES)
+                  "cat_tr@reacher-3joints-0", *SWEEP_STAGES)
 
 
 def _parameters_cell(notebook: str) -> dict:
@@ -137,13 +138,12 @@ def test_dvc_repro_is_incremental(project_copy):
     # A comment reruns nothing...
     (project / "params.yaml").write_text(text + "# a note\n")
     assert "Running stage" not in _dvc(project, "repro")
-    # ...a planner param reruns the stages that plan, the figures and the claims table only...
+    # ...a planner param makes the stages that plan stale, and only those: read off `dvc status`
+    # (rerunning them takes minutes; what reads their outputs follows, as the next step shows)...
     (project / "params.yaml").write_text(text.replace("samples: 8", "samples: 9"))
-    rerun = _dvc(project, "repro")
-    assert all(f"Running stage '{name}'" in rerun for name in (*PLANNER_STAGES, "claims"))
-    assert rerun.count("Running stage") == len(PLANNER_STAGES) + 1
-    # ...a gridworld param reruns the gridworld and the claims table only...
-    text = text.replace("samples: 8", "samples: 9").replace("n_inits: 2\n", "n_inits: 3\n")
+    assert _stale_stages(project) == set(PLANNER_STAGES)
+    # ...a gridworld param reruns the gridworld, then the claims table that reads its metrics...
+    text = text.replace("n_inits: 2\n", "n_inits: 3\n")
     (project / "params.yaml").write_text(text)
     rerun = _dvc(project, "repro")
     assert "Running stage 'gridworld'" in rerun and "Running stage 'claims'" in rerun
