@@ -36,7 +36,7 @@ repro: $(STAMP)
 	$(BIN)/python -m cdpc.config check
 	$(BIN)/dvc repro
 
-## The test suite (smoke profile; both cores, pytest-xdist; under 10 minutes on 2 cores).
+## The test suite (smoke profile; both cores, pytest-xdist; ~14 minutes on a 2-core AMD EPYC, the goal is 10).
 test: $(STAMP)
 	$(BIN)/python -m pytest -n 2 --maxschedchunk 1
 
