@@ -92,26 +92,29 @@ def seed_t_interval(differences: np.ndarray):
     return mean, mean - half, mean + half
 
 
-def task_returns(task: str) -> dict[str, np.ndarray]:
-    """Every method's final true return of `task`, as [seeds, initial states], from the stages that ran."""
+def completed_results(task: str) -> list[StageResults]:
+    """The results of `task`'s method stages, one per (stage, seed), for the stages run for every seed."""
     files = TaskFiles(root, task)
     stages = [s for s in results.STAGES if all(StageResults(files, seed, s).exists() for seed in seeds)]
-    table = pd.concat([StageResults(files, seed, s).read_returns().assign(seed=seed) for s in stages for seed in seeds])
+    return [StageResults(files, seed, s) for s in stages for seed in seeds]
+
+
+def task_returns(completed: list[StageResults]) -> dict[str, np.ndarray]:
+    """Every method's final true return, as [seeds, initial states]."""
+    table = pd.concat([r.read_returns().assign(seed=r.seed) for r in completed])
     return {m: g.pivot(index="seed", columns="episode", values="return").loc[seeds].to_numpy()
             for m, g in table.groupby("method", sort=False)}
 
 
-def task_accuracies(task: str) -> dict[str, np.ndarray]:
-    """Each decoder's held-out preference accuracy of `task`, one per seed (decoders found for every seed)."""
-    files = TaskFiles(root, task)
-    stages = [s for s in results.STAGES if all(StageResults(files, seed, s).exists() for seed in seeds)]
+def task_accuracies(completed: list[StageResults]) -> dict[str, np.ndarray]:
+    """Each decoder's held-out preference accuracy, one per seed (decoders found for every seed)."""
     found: dict[str, list[float]] = {}
-    for seed in seeds:
-        for s in stages:
-            for m, row in StageResults(files, seed, s).read_metrics()["methods"].items():
-                if m in methods.decoders() and "preference_accuracy" in row:
-                    found.setdefault(m, []).append(row["preference_accuracy"])
+    for r in sorted(completed, key=lambda r: seeds.index(r.seed)):  # seed order, as the returns' rows
+        for m, row in r.read_metrics()["methods"].items():
+            if m in methods.decoders() and "preference_accuracy" in row:
+                found.setdefault(m, []).append(row["preference_accuracy"])
     return {m: np.array(v) for m, v in found.items() if len(v) == len(seeds)}
+
 
 # %% [markdown]
 # ## The claims
@@ -244,7 +247,8 @@ def measure(claim: dict, task: str, returns: dict, accuracies: dict) -> tuple[di
 
 task_rows, paired = [], []
 for task in tasks:
-    returns, accuracies = task_returns(task), task_accuracies(task)
+    completed = completed_results(task)
+    returns, accuracies = task_returns(completed), task_accuracies(completed)
     for claim in TASK_CLAIMS:
         row, pairs = measure(claim, task, returns, accuracies)
         task_rows.append(row)

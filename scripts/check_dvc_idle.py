@@ -37,14 +37,12 @@ def running_dvc(root: Path) -> dict[int, dict]:
     return holders
 
 
-def stages_writing(root: Path, paths: list[str]) -> list[str]:
-    """The names of the stages (items included) of whose outputs `paths` are."""
+def stage_of_output(root: Path) -> dict[str, str]:
+    """Every output path dvc.yaml declares -> the name of its stage (items included)."""
     from dvc.repo import Repo  # slow to import: only when a lock is held
 
-    held = {str(Path(p).resolve()) for p in paths}
     with Repo(str(root)) as repo:
-        return sorted(stage.name for stage in repo.index.stages
-                      if any(str(Path(out.fs_path).resolve()) in held for out in stage.outs))
+        return {str(Path(out.fs_path).resolve()): stage.name for stage in repo.index.stages for out in stage.outs}
 
 
 def busy_message(root: Path) -> str | None:
@@ -52,10 +50,11 @@ def busy_message(root: Path) -> str | None:
     holders = running_dvc(root)
     if not holders:
         return None
+    stages = stage_of_output(root)
     parts = []
     for pid, entry in sorted(holders.items()):
-        stages = stages_writing(root, entry["writes"])
-        doing = f"running stage(s) {', '.join(stages)}" if stages else "reading the pipeline"
+        held = sorted({stages[p] for p in (str(Path(w).resolve()) for w in entry["writes"]) if p in stages})
+        doing = f"running stage(s) {', '.join(held)}" if held else "reading the pipeline"
         parts.append(f"PID {pid} `{entry['cmd']}` is {doing}")
     return (f"DVC is already running in {root}: {'; '.join(parts)}. Wait for it to finish, "
             f"or stop it (kill PID), then run this again")
