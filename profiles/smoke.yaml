@@ -77,7 +77,7 @@ sweeps:               # two conditions of one sweep (distinct files), one of the
   planner_noise:
     values: [0.0, 0.1]
     seeds: [0]
-    episodes: 1
+    episodes: 2       # two validation episodes: tests/test_sweeps.py checks their seeds
   planner_init_std:
     values: [0.1]
     seeds: [0]

@@ -16,8 +16,11 @@ if os.environ.get("PYTEST_XDIST_WORKER"):
 os.environ["CDPC_STAGE"] = "tests"
 
 import dataclasses
+import fcntl
 import functools
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import matplotlib
@@ -88,20 +91,98 @@ def project_copy(tmp_path: Path):
     return lambda **kw: make_project_copy(tmp_path, **kw)
 
 
-# The end-to-end pipeline runs take minutes each and the rest of the suite about as long, so
-# they are collected first, in this order. `pytest -n 2 --maxschedchunk 1` (the Makefile's)
-# hands each worker two tests to start with: the first worker runs the dvc repro (the
-# longest) and the sweep, the second the halfcheetah stages and the firewall check; both then
-# share the rest, the worked examples and the notebook in JupyterLab's browser (a few minutes) first.
+def dvc(project: Path, *args: str) -> str:
+    """`dvc ARGS` in `project`, its stdout; the stages' `python` is this environment's, as in an activated venv."""
+    path = f"{os.path.dirname(sys.executable)}{os.pathsep}{os.environ['PATH']}"
+    result = subprocess.run([sys.executable, "-m", "dvc", *args], cwd=project, capture_output=True, text=True,
+                            env={**os.environ, "PATH": path})
+    assert result.returncode == 0, result.stdout + result.stderr
+    return result.stdout
+
+
+@dataclasses.dataclass(frozen=True)
+class SmokePipeline:
+    """A git repository holding a project copy on the smoke profile, after one `dvc repro`.
+
+    Its Fig. 4 shows one pair (tests/test_morphologies.py renders one of each family).
+    """
+
+    root: Path
+    repro_log: str  # that repro's output: which stages ran
+
+    def copy(self, dest: Path) -> Path:
+        """A copy of its own to change (the build itself is shared: read it, never write to it)."""
+        shutil.copytree(self.root, dest, symlinks=True)
+        return dest
+
+
+def git_init(project: Path) -> Path:
+    """`project` as a git repository of one commit (DVC's pipelines live in one)."""
+    env = {**os.environ, "GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@t", "GIT_COMMITTER_NAME": "t",
+           "GIT_COMMITTER_EMAIL": "t@t"}
+    for cmd in (["git", "init", "-q"], ["git", "add", "-A"], ["git", "commit", "-qm", "init"]):
+        subprocess.run(cmd, cwd=project, check=True, env=env)
+    return project
+
+
+def _build_smoke_pipeline(project: Path) -> str:
+    make_project_copy(project, profile="smoke")
+    morphologies = project / "notebooks" / "morphologies.py"
+    text = morphologies.read_text()
+    assert 'pairs = "all"' in text, "the morphologies notebook's parameters cell changed: update this"
+    morphologies.write_text(text.replace('pairs = "all"', 'pairs = ["reacher-3joints"]'))
+    return dvc(git_init(project), "repro")
+
+
+@pytest.fixture(scope="session")
+def smoke_pipeline(tmp_path_factory) -> SmokePipeline:
+    """The whole smoke pipeline, run once by `dvc repro` for every test of the session (~5 min).
+
+    Under pytest-xdist the workers share it: the first to ask builds it under a file lock, the
+    other waits for it (the tests that read it are collected last, see LONG_TESTS). A failed
+    build is recorded, so that the other worker fails at once instead of building again.
+    """
+    base = tmp_path_factory.getbasetemp()
+    shared = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base  # parent: this session's, all workers'
+    root, log, failure = shared / "smoke_pipeline", shared / "smoke_pipeline.log", shared / "smoke_pipeline.failed"
+    with open(shared / "smoke_pipeline.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if failure.exists():
+            pytest.fail(f"the smoke pipeline failed to build (in another worker): {failure.read_text()[-2000:]}")
+        if not log.exists():
+            try:
+                log_text = _build_smoke_pipeline(root)
+            except BaseException as err:
+                failure.write_text(str(err))
+                raise
+            log.write_text(log_text)
+    return SmokePipeline(root, log.read_text())
+
+
+# The longest tests are collected first, in this order, and the tests that read the shared
+# smoke pipeline last. `pytest -n 2 --maxschedchunk 1` (the Makefile's) hands each worker two
+# tests to start with: the first worker builds the smoke pipeline (test_dvc_repro_is_incremental
+# asks for it first; its second test is a short one) while the second runs the halfcheetah
+# stages, the notebook in JupyterLab's browser and then the rest; the pipeline's readers come
+# once it is built.
 LONG_TESTS = ("test_dvc_repro_is_incremental", "test_halfcheetah_3legs_runs_every_cdpc_stage",
-              "test_a_sweep_runs_end_to_end_on_validation_episodes",
-              "test_zeroed_rewards_change_no_output_of_a_reward_free_stage", "test_the_worked_examples_run",
               "test_the_gridworld_notebook_runs_in_jupyterlab")
 
 
 def pytest_collection_modifyitems(items: list) -> None:
     order = {name: rank for rank, name in enumerate(LONG_TESTS)}
-    items.sort(key=lambda item: order.get(item.name, len(LONG_TESTS)))  # stable: the rest keep their order
+    last = len(LONG_TESTS) + 1
+
+    def rank(item) -> int:
+        if item.name in order:
+            return order[item.name]
+        return last if "smoke_pipeline" in getattr(item, "fixturenames", ()) else len(LONG_TESTS)
+
+    items.sort(key=rank)  # stable: the rest keep their order
+    # the first worker's second test runs after the pipeline's build: a short one
+    short = next((i for i, item in enumerate(items) if rank(item) == len(LONG_TESTS)), None)
+    if short is not None:
+        items.insert(1, items.pop(short))
 
 
 def run_stages(project: Path, sequence) -> None:

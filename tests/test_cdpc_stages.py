@@ -2,17 +2,25 @@
 
 reacher-3joints runs through `dvc repro` in test_stages.py; here halfcheetah-3legs (a
 second back leg: 23-dim observation, 9 actions) runs the same notebooks stage by stage,
-its episodes capped at 40 steps (data.max_episode_steps) so that it takes seconds.
+its episodes capped at 40 steps (data.max_episode_steps) so that it takes seconds. What runs
+is every stage between the experts and the figures: the experts are untrained stand-ins (the
+expert notebook runs in the reacher pipeline, halfcheetah's training in
+tests/test_every_family.py), and the figure notebook, which only reads these stages' metrics,
+runs in the reacher pipeline.
 """
 
 from __future__ import annotations
 
 import json
+import math
 
+import pandas as pd
 import pytest
 
 from cdpc import stage
+from cdpc.envs import ENV_IDS, make_env
 from cdpc.envs.pairs import task_envs
+from cdpc.experts import save_expert
 from conftest import run_stages
 
 HALFCHEETAH = {
@@ -26,16 +34,25 @@ HALFCHEETAH = {
 }
 
 
+def _stand_in_experts(project, keys) -> None:
+    """Untrained SAC models where the expert stages would write theirs."""
+    from stable_baselines3 import SAC
+
+    for key in keys:
+        env = make_env(ENV_IDS[key])
+        save_expert(SAC("MlpPolicy", env, seed=0, device="cpu"), project / "data" / "experts" / key / "expert.zip")
+        env.close()
+
+
 def test_halfcheetah_3legs_runs_every_cdpc_stage(project_copy):
     project = project_copy(profile="smoke", overrides=HALFCHEETAH)
-    run_stages(project, (("expert_source", "HalfCheetah-obsreward-v0"), ("expert_target", "HalfCheetah-3legs-v0"),
-                       ("data_source", "HalfCheetah-obsreward-v0"), ("data_target", "HalfCheetah-3legs-v0"),
+    _stand_in_experts(project, ("HalfCheetah-obsreward-v0", "HalfCheetah-3legs-v0"))
+    run_stages(project, (("data_source", "HalfCheetah-obsreward-v0"), ("data_target", "HalfCheetah-3legs-v0"),
                        ("task_inputs", "halfcheetah-3legs"), ("models", "halfcheetah-3legs/0"), ("decoder", "halfcheetah-3legs/0/cdpc"),
                        ("decoder", "halfcheetah-3legs/0/no_pref"), ("evaluate", "halfcheetah-3legs/0"),
                        ("baselines", "halfcheetah-3legs/0"), ("sac_off_tr", "halfcheetah-3legs/0"),
                        ("dcc", "halfcheetah-3legs/0"), ("cmd", "halfcheetah-3legs/0"),
-                       ("cat_tr", "halfcheetah-3legs/0"), ("naive_cdpc", "halfcheetah-3legs/0"),
-                       ("cdpc_figures", "halfcheetah-3legs")))
+                       ("cat_tr", "halfcheetah-3legs/0"), ("naive_cdpc", "halfcheetah-3legs/0")))
     run = project / "data" / "cdpc" / "halfcheetah-3legs" / "seed0"
     assert (run / "models" / "source_dynamics.pt").is_file()
     assert sorted(p.name for p in (run / "decoder_cdpc" / "checkpoints").iterdir()) == [
@@ -46,10 +63,16 @@ def test_halfcheetah_3legs_runs_every_cdpc_stage(project_copy):
     for method in ("cdpc", "cdpc_no_pref", "untrained_decoder", "bc", "expert", "random", "zero_action"):
         assert isinstance(evaluation["methods"][method]["return_mean"], float), method
     assert 0.0 <= evaluation["methods"]["cdpc"]["preference_accuracy"] <= 1.0
-    assert (project / "figures" / "cdpc" / "halfcheetah-3legs" / "fig6_decoder_performance.pdf").is_file()
-    summary = json.loads((project / "metrics" / "cdpc_summary" / "halfcheetah-3legs.json").read_text())
-    for method in ("dcc", "mpc_dcc", "cmd", "mpc_cmd", "cat_tr", "mpc_cat_tr", "naive_cdpc", "sac_off_tr"):
-        assert summary["methods"][method]["low"] <= summary["methods"][method]["high"], method
+    # every baseline's results, as the figure notebook (run in the reacher pipeline) reads them
+    metrics = project / "metrics" / "cdpc" / "halfcheetah-3legs" / "seed0"
+    for name, methods in (("baselines", ("bc_top_10", "sac_off_rm")), ("sac_off_tr", ("sac_off_tr",)),
+                          ("dcc", ("dcc", "mpc_dcc")), ("cmd", ("cmd", "mpc_cmd")), ("cat_tr", ("cat_tr", "mpc_cat_tr")),
+                          ("naive_cdpc", ("naive_cdpc",))):
+        results = json.loads((metrics / f"{name}.json").read_text())
+        assert results["episodes"] == 2, name
+        for method in methods:
+            assert math.isfinite(results["methods"][method]["return_mean"]), (name, method)
+        assert len(pd.read_csv(metrics / f"{name}_returns.csv")) == 2 * len(results["methods"]), name
     for decoder in ("dcc", "cmd", "cat_tr"):
-        assert 0.0 <= summary["preference_accuracy"][decoder]["mean"] <= 1.0, decoder
-    assert (project / "figures" / "cdpc" / "halfcheetah-3legs" / "fig12_naive_cdpc.pdf").is_file()
+        accuracy = json.loads((metrics / f"{decoder}.json").read_text())["methods"][decoder]["preference_accuracy"]
+        assert 0.0 <= accuracy <= 1.0, decoder

@@ -22,12 +22,6 @@ DOC = ROOT / "docs" / "extending.md"
 BLOCK = re.compile(r"^(`{3,})\w+ \{([^}]*)\}\n(.*?)^\1$", re.M | re.S)
 ATTRIBUTE = re.compile(r"""(\w+)(?:=(?:"([^"]*)"|'([^']*)'))?""")
 TASK = "reacher-3joints"
-# the smoke profile, smaller still where nothing here needs more
-TINY = {"experts": {"eval_every": 100, "checkpoint_every": 100, "eval_episodes": 1,
-                    "source_steps": {"Reacher-obsreward-v0": 100}, "target_steps": {"Reacher-3joints-v0": 100}},
-        "evaluation": {"episodes": 1, "validation_episodes": 1}, "data": {"max_episode_steps": 10}}
-
-
 def doc_blocks() -> list[tuple[dict, str]]:
     return [({name: double or single for name, double, single in ATTRIBUTE.findall(header)}, text)
             for _, header, text in BLOCK.findall(DOC.read_text())]
@@ -72,8 +66,9 @@ def test_the_page_has_an_example_of_each_and_says_where_it_goes():
         assert sum(key in attributes for key in ("new", "merge", "after", "before")) == 1, attributes
 
 
-def test_the_worked_examples_run(project_copy):
-    project = project_copy(profile="smoke", overrides=TINY)
+def test_the_worked_examples_run(smoke_pipeline, tmp_path):
+    """On a copy of the shared smoke pipeline: the examples' new stages build on its outputs."""
+    project = smoke_pipeline.copy(tmp_path / "project")
     for attributes, text in doc_blocks():
         apply(project, attributes, text)
     assert "ok" in run(project, "-m", "cdpc.config", "check")
@@ -86,18 +81,11 @@ def test_the_worked_examples_run(project_copy):
     run(project, "-m", "cdpc.stage", "expert_target", "Reacher-2joints-v0")
     assert json.loads((project / "metrics" / "experts" / "Reacher-2joints-v0.json").read_text())["steps"] == 100
 
-    # what the baseline and the sweep build on, for one task and seed
-    for stage in (("expert_source", "Reacher-obsreward-v0"), ("expert_target", "Reacher-3joints-v0"),
-                  ("data_target", "Reacher-3joints-v0"), ("data_source", "Reacher-obsreward-v0")):
-        run(project, "-m", "cdpc.stage", *stage)
-    run(project, "-m", "cdpc.study", "inputs", TASK)
-    run(project, "-m", "cdpc.stage", "models", f"{TASK}/0")
-    run(project, "-m", "cdpc.stage", "decoder", f"{TASK}/0/cdpc")
-
-    # the baseline: its results where every figure finds them, its method in the table
+    # the baseline (what it and the sweep build on, the copy has: experts, data, models, the
+    # decoder): its results where every figure finds them, its method in the table
     run(project, "-m", "cdpc.stage", "bc_all", f"{TASK}/0")
     metrics = json.loads((project / "metrics" / "cdpc" / TASK / "seed0" / "bc_all.json").read_text())
-    assert list(metrics["methods"]) == ["bc_all"] and metrics["episodes"] == 1
+    assert list(metrics["methods"]) == ["bc_all"] and metrics["episodes"] == params["evaluation"]["episodes"]
     assert (project / "data" / "cdpc" / TASK / "seed0" / "bc_all" / "bc_all.pt").is_file()
     assert "'bc_all'" in run(project, "-c", "from cdpc import methods; print(methods.stages())")  # its row: the figures and results.STAGES read it
 

@@ -4,8 +4,8 @@ labels were made changes no byte that a reward-free stage writes.
 tests/test_data.py scans the code for the names of the reward readers, and checks the
 library's learners on zeroed rewards; this runs the pipeline's own notebooks (smoke profile,
 reacher-3joints), so a stage that reached the rewards by any road (a name the scan does not
-know, a direct file read) fails here. 14 stage runs of ~7 s each, mostly the kernel's start:
-~100 s on a 2-core machine.
+know, a direct file read) fails here. Its reference is the shared smoke pipeline's run of those
+stages; here they run once more in a copy, on the zeroed rewards: 6 stage runs, ~1 min.
 """
 
 from __future__ import annotations
@@ -18,31 +18,16 @@ import numpy as np
 from cdpc import stage
 from cdpc.data import Episode, true_returns, write_dataset
 from cdpc.data.store import RESERVED_KEYS, read_episode_fields, user_metadata
-from cdpc.envs import ENV_IDS, make_env
-from cdpc.experts import save_expert
 from cdpc.study import TaskFiles
 from conftest import run_stages
 
 TASK = "reacher-3joints"
-EXPERTS = ("Reacher-obsreward-v0", "Reacher-3joints-v0")
-DATA_STAGES = (("data_source", "Reacher-obsreward-v0"), ("data_target", "Reacher-3joints-v0"), ("task_inputs", TASK))
 # Every stage that learns from D_tar without its rewards, and naive, which learns from two
-# of them. Left out for time (each would be two more runs): the no_pref decoder (the cdpc
+# of them. Left out for time (each would be one more run): the no_pref decoder (the cdpc
 # decoder's notebook and code, one loss weight 0), and evaluate and cat_tr, which measure
 # with the env's reward and read D_tar only for held-out preferences.
 REWARD_FREE_STAGES = (("models", f"{TASK}/0"), ("decoder", f"{TASK}/0/cdpc"), ("baselines", f"{TASK}/0"),
                       ("dcc", f"{TASK}/0"), ("cmd", f"{TASK}/0"), ("naive_cdpc", f"{TASK}/0"))
-
-
-def _stand_in_experts(project: Path) -> None:
-    """Untrained SAC models as both experts: what is tested is D_tar's rewards, not the
-    experts' quality, and the expert stages would cost a kernel start each."""
-    from stable_baselines3 import SAC
-
-    for key in EXPERTS:
-        env = make_env(ENV_IDS[key])
-        save_expert(SAC("MlpPolicy", env, seed=0, device="cpu"), project / "data" / "experts" / key / "expert.zip")
-        env.close()
 
 
 def _outputs(project: Path) -> list[Path]:
@@ -74,11 +59,9 @@ def _zero_stored_rewards(path: Path) -> None:
     write_dataset(path, episodes, env_id=record["env_id"], metadata=metadata)
 
 
-def test_zeroed_rewards_change_no_output_of_a_reward_free_stage(project_copy):
-    project = project_copy(profile="smoke")
-    _stand_in_experts(project)
-    run_stages(project, DATA_STAGES + REWARD_FREE_STAGES)
-    real = _contents(project)
+def test_zeroed_rewards_change_no_output_of_a_reward_free_stage(smoke_pipeline, tmp_path):
+    real = _contents(smoke_pipeline.root)
+    project = smoke_pipeline.copy(tmp_path / "project")
 
     dataset = TaskFiles(project, TASK).target_dataset
     assert true_returns(dataset).any()

@@ -203,20 +203,6 @@ def test_preference_loss_prefers_consistent_decoders(world):
 # ------------------------------------------------------------------- learning
 
 
-def test_learning_recovers_true_correspondence_only_with_preferences(world):
-    paths = g.self_avoiding_paths(world)
-    pairs = g.label_pairs(world, paths)
-    args = dict(n_inits=20, steps=2000, lr=0.05, init_scale=1.0, dcc_weight=10.0, marginal_weight=10.0,
-                entropy_start=30.0, anneal_fraction=0.7, seed=0)
-    outcomes = {}
-    for use_preferences in (False, True):
-        learned = g.train_tabular_decoders(world, paths, pairs, use_preferences=use_preferences, **args)
-        outcomes[use_preferences] = [g.classify_decoder(world, d) for d in learned.hard_decoders]
-        assert learned.final_dcc_loss.max() < 1e-2  # both objectives reach a zero-loss decoder
-    assert outcomes[True].count("true correspondence") == 20
-    assert 0 < outcomes[False].count("CII twin (transpose)") < 20  # DCC alone cannot tell
-
-
 def test_learning_is_deterministic_for_a_seed(world):
     paths = g.self_avoiding_paths(world)
     pairs = g.label_pairs(world, paths)

@@ -1,15 +1,14 @@
 """The stage runner keeps outputs safe: bad params, failed and killed runs leave the last good ones.
 
-The end-to-end cases run the gridworld stage (the cheapest notebook, ~10 s at this size) in a
-copy of the project, with a cell planted in the copy's notebook to make it fail or hang after
-it has rewritten some of its outputs.
+The end-to-end cases run the gridworld stage in a copy of the shared smoke pipeline, with a cell
+planted in the copy's notebook to make it fail or hang midway, once it has rewritten a figure
+(and before the learning runs, which would take ~15 s more).
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -20,9 +19,7 @@ import pytest
 
 from cdpc import stage
 from cdpc.stage import GuardedOutputs
-from conftest import ROOT, make_project_copy
-
-TINY = {"gridworld": {"n_inits": 2, "steps": 20}}
+from conftest import ROOT, git_init
 
 
 def snapshot(root: Path, folders=("metrics", "figures", "data")) -> dict[str, str]:
@@ -35,25 +32,28 @@ def snapshot(root: Path, folders=("metrics", "figures", "data")) -> dict[str, st
     return files
 
 
+PLANTED = "\n# %% planted\n"
+FIRST_FIGURE = 'plots.show(fig, figures / "fig1_cii_example")\n'
+
+
 def plant(project: Path, code: str) -> None:
-    """Append a cell to the copy's gridworld notebook, after everything it writes."""
+    """A cell in the copy's gridworld notebook right after the cell that rewrites Fig. 1."""
     notebook = project / "notebooks" / "gridworld.py"
-    notebook.write_text(notebook.read_text() + f"\n# %%\n{code}\n")
+    text = notebook.read_text()
+    assert text.count(FIRST_FIGURE) == 1, "the gridworld notebook no longer writes Fig. 1 so: update this"
+    at = text.index("\n# %%", text.index(FIRST_FIGURE))  # the next cell's start
+    notebook.write_text(text[:at] + PLANTED + code + "\n" + text[at:])
 
 
-@pytest.fixture(scope="module")
-def gridworld_built(tmp_path_factory):
-    """A project copy whose gridworld stage has run, once per module (a run is ~30 s)."""
-    project = make_project_copy(tmp_path_factory.mktemp("gridworld_built"), profile="smoke", overrides=TINY)
-    stage.run("gridworld", root=project)
-    return project
+def unplant(project: Path, code: str) -> None:
+    notebook = project / "notebooks" / "gridworld.py"
+    notebook.write_text(notebook.read_text().replace(PLANTED + code + "\n", ""))
 
 
 @pytest.fixture
-def gridworld_done(gridworld_built, tmp_path):
-    """A copy of its own of that project: (project, its outputs' snapshot)."""
-    project = tmp_path / "project"
-    shutil.copytree(gridworld_built, project, symlinks=True)
+def gridworld_done(smoke_pipeline, tmp_path):
+    """A copy of its own of the smoke pipeline (whose gridworld stage has run): (project, its outputs' snapshot)."""
+    project = smoke_pipeline.copy(tmp_path / "project")
     return project, snapshot(project)
 
 
@@ -61,7 +61,7 @@ def test_every_output_is_persist_so_dvc_never_deletes_one():
     """DVC deletes non-persist outputs before the command, i.e. before any validation."""
     import yaml
 
-    from conftest import ROOT
+    from conftest import ROOT, git_init
 
     for name, spec in yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"].items():
         body = spec.get("do", spec)
@@ -119,7 +119,8 @@ def test_a_killed_runner_takes_the_kernel_with_it(gridworld_done, how):
     """The kernel (in a session of its own) stops with the runner; the outputs come back."""
     project, before = gridworld_done
     marker = project / "kernel.pid"
-    plant(project, f"import os, time\nopen({str(marker)!r}, 'w').write(str(os.getpid()))\ntime.sleep(600)")
+    hang = f"import os, time\nopen({str(marker)!r}, 'w').write(str(os.getpid()))\ntime.sleep(600)"
+    plant(project, hang)
     runner = subprocess.Popen([sys.executable, "-m", "cdpc.stage", "gridworld"], cwd=project,
                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     kernel = int(_wait_for(marker))
@@ -131,8 +132,7 @@ def test_a_killed_runner_takes_the_kernel_with_it(gridworld_done, how):
         assert snapshot(project) == before
     else:  # rolled back by the next run, before it starts
         assert (project / ".cdpc" / "backup" / "gridworld").is_dir()
-        (project / "notebooks" / "gridworld.py").write_text(
-            (project / "notebooks" / "gridworld.py").read_text().split("\n# %%\nimport os, time")[0])
+        unplant(project, hang)
         outputs = GuardedOutputs(project, "gridworld", stage.stage_outputs(project, "gridworld"), resumable=False)
         outputs.begin()
         outputs.roll_back()  # begin restored the killed run's backup first; this leaves that state
@@ -176,14 +176,6 @@ def test_guarded_outputs_start_a_plain_stage_from_nothing(tmp_path):
     assert sorted(p.name for p in out.iterdir()) == ["new.png"]
 
 
-def _git_project(project: Path) -> Path:
-    env = {**os.environ, "GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@t", "GIT_COMMITTER_NAME": "t",
-           "GIT_COMMITTER_EMAIL": "t@t"}
-    for cmd in (["git", "init", "-q"], ["git", "add", "-A"], ["git", "commit", "-qm", "init"]):
-        subprocess.run(cmd, cwd=project, check=True, env=env)
-    return project
-
-
 def _dvc_repro(project: Path, *targets: str) -> subprocess.CompletedProcess:
     path = f"{os.path.dirname(sys.executable)}{os.pathsep}{os.environ['PATH']}"
     return subprocess.run([sys.executable, "-m", "dvc", "repro", *targets], cwd=project, capture_output=True,
@@ -192,7 +184,7 @@ def _dvc_repro(project: Path, *targets: str) -> subprocess.CompletedProcess:
 
 def test_plain_dvc_repro_with_a_bad_param_deletes_nothing(project_copy):
     """The issue's case: `data.expert_ratio: 1.5`, then `dvc repro data_target@…`, lost the dataset."""
-    project = _git_project(project_copy(profile="smoke", overrides=TINY))
+    project = git_init(project_copy(profile="smoke"))
     outputs = stage.stage_outputs(project, "data_target@Reacher-3joints-v0")
     expert = project / "data" / "experts" / "Reacher-3joints-v0" / "expert.zip"
     # Stand-ins for the stage's input expert and for the outputs of its last good run.
@@ -209,13 +201,12 @@ def test_plain_dvc_repro_with_a_bad_param_deletes_nothing(project_copy):
     assert snapshot(project, folders=("data", "metrics")) == before
 
 
-def test_a_profile_round_trip_republishes_the_expert(project_copy):
+def test_a_profile_round_trip_republishes_the_expert(smoke_pipeline, tmp_path):
     """smoke -> other SAC settings -> smoke: the last run publishes smoke's finished expert again."""
     import yaml
 
-    project = project_copy(profile="smoke")
+    project = smoke_pipeline.copy(tmp_path / "project")  # its expert trained on the smoke profile
     expert_stage = ("expert_target", "Reacher-3joints-v0")
-    stage.run(*expert_stage, root=project)
     smoke = snapshot(project, folders=("data/experts", "metrics/experts"))
     params = yaml.safe_load((project / "params.yaml").read_text())
     original = (project / "params.yaml").read_text()

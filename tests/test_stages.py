@@ -3,15 +3,13 @@
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
 
 import jupytext
+import pandas as pd
 import pytest
 
 from cdpc import config, stage
-from conftest import ROOT
+from conftest import ROOT, dvc
 
 METRIC_TYPES = {
     "zero_dcc_loss_decoders": int,
@@ -79,51 +77,44 @@ def test_notebook_defaults_match_params_yaml(notebook):
                         f"{differ}; `git checkout {notebook}` undoes a saved edit (README, Notebooks)")
 
 
-def test_gridworld_notebook_runs_on_smoke_profile(project_copy):
-    project = project_copy(profile="smoke")
-    executed = stage.run("gridworld", root=project)
-    assert executed == project / "data" / "notebooks" / "gridworld.ipynb"
+def test_gridworld_notebook_runs_on_smoke_profile(smoke_pipeline):
+    project = smoke_pipeline.root  # its gridworld stage ran on the smoke profile
+    assert (project / "data" / "notebooks" / "gridworld.ipynb").is_file()
     metrics = json.loads((project / "metrics" / "gridworld.json").read_text())
     for key, kind in METRIC_TYPES.items():
         assert isinstance(metrics[key], kind), key
     assert metrics["zero_dcc_loss_decoders"] == 2
     assert metrics["preference_consistent_among_zero_loss"] == 1
     assert metrics["recovery_rate_cdpc"] > metrics["recovery_rate_dcc"]
+    # every learner reaches a zero-DCC-loss decoder; with preferences all 20 find the truth, without
+    # them some find its transpose (DCC alone cannot tell the two apart)
+    runs = pd.read_csv(project / "metrics" / "gridworld_runs.csv")
+    assert len(runs) == 40 and runs.final_dcc_loss.max() < 1e-2
+    outcomes = runs.groupby("method").outcome.value_counts().unstack(fill_value=0)
+    assert outcomes.loc["CDPC", "true correspondence"] == 20
+    assert 0 < outcomes.loc["DCC", "CII twin (transpose)"] < 20
     for fig in ("fig1_cii_example", "dcc_enumeration", "learned_recovery"):
         for suffix in (".png", ".pdf"):
             assert (project / "figures" / "gridworld" / f"{fig}{suffix}").stat().st_size > 1000
     assert not list((project / "data" / "notebooks").glob(".*partial*"))
 
 
-def _dvc(project, *args) -> str:
-    # The stage commands call `python`: the one of this environment, as in an activated venv.
-    path = f"{os.path.dirname(sys.executable)}{os.pathsep}{os.environ['PATH']}"
-    result = subprocess.run([sys.executable, "-m", "dvc", *args], cwd=project, capture_output=True, text=True,
-                            env={**os.environ, "PATH": path})
-    assert result.returncode == 0, result.stdout + result.stderr
-    return result.stdout
-
-
 def _stale_stages(project) -> set[str]:
     """The stages `dvc status` says a repro would run (each is a line `name:` at column 0)."""
-    lines = _dvc(project, "status").splitlines()
+    lines = dvc(project, "status").splitlines()
     return {line[:-1] for line in lines if line.endswith(":") and not line[0].isspace()}
 
 
-def test_dvc_repro_is_incremental(project_copy):
+def test_dvc_repro_is_incremental(smoke_pipeline, tmp_path):
     """repro runs every stage; a second repro does nothing; a param reruns only its readers."""
-    tiny = {"gridworld": {"n_inits": 2, "steps": 20}}
-    project = project_copy(profile="smoke", overrides=tiny)
-    env = {**os.environ, "GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@t", "GIT_COMMITTER_NAME": "t", "GIT_COMMITTER_EMAIL": "t@t"}
-    for cmd in (["git", "init", "-q"], ["git", "add", "-A"], ["git", "commit", "-qm", "init"]):
-        subprocess.run(cmd, cwd=project, check=True, env=env)
-    first = _dvc(project, "repro")
-    for name in (*CORE_STAGES, *CDPC_STAGES, *SWEEP_STAGES, *SWEEP_FIGURES, "claims"):
+    first = smoke_pipeline.repro_log
+    for name in (*CORE_STAGES, *CDPC_STAGES, *SWEEP_STAGES, *SWEEP_FIGURES, "claims", "morphologies"):
         assert f"Running stage '{name}'" in first, name
+    built = smoke_pipeline.root
     for fig in ("fig6_decoder_performance", "fig6_decoder_performance_all", "fig7_without_preferences",
                 "fig8_preference_accuracy", "fig8_preference_accuracy_all", "fig12_naive_cdpc", "planners"):
-        assert (project / "figures" / "cdpc" / "reacher-3joints" / f"{fig}.png").stat().st_size > 1000, fig
-    summary = json.loads((project / "metrics" / "cdpc_summary" / "reacher-3joints.json").read_text())
+        assert (built / "figures" / "cdpc" / "reacher-3joints" / f"{fig}.png").stat().st_size > 1000, fig
+    summary = json.loads((built / "metrics" / "cdpc_summary" / "reacher-3joints.json").read_text())
     assert set(summary["methods"]) == {"cdpc", "cdpc_no_pref", "untrained_decoder", "bc", "expert", "random",
                                        "zero_action", "cdpc_cem", "cdpc_mppi", "bc_top_10", "bc_top_20", "bc_top_50",
                                        "sac_off_tr", "sac_off_rm", "dcc", "mpc_dcc", "cmd", "mpc_cmd", "cat_tr",
@@ -132,35 +123,33 @@ def test_dvc_repro_is_incremental(project_copy):
     assert summary["target_interactions"]["cat_tr"] >= 128  # the smoke budget, plus the normaliser's steps
     assert set(summary["targets"]) == {"cdpc_above_bc", "cdpc_above_cdpc_no_pref", "cdpc_above_untrained_decoder",
                                        "cdpc_normalized_score_at_least_0.9"}
-    second = _dvc(project, "repro")
+    project = smoke_pipeline.copy(tmp_path / "project")  # (what follows changes it)
+    second = dvc(project, "repro")
     assert "Running stage" not in second and "up to date" in second
     text = (project / "params.yaml").read_text()
-    # A comment reruns nothing...
+    # A comment makes nothing stale...
     (project / "params.yaml").write_text(text + "# a note\n")
-    assert "Running stage" not in _dvc(project, "repro")
+    assert _stale_stages(project) == set()
     # ...a planner param makes the stages that plan stale, and only those: read off `dvc status`
-    # (rerunning them takes minutes; what reads their outputs follows, as the next step shows)...
+    # (rerunning them takes minutes; what reads their outputs follows, as the last step shows)...
     (project / "params.yaml").write_text(text.replace("samples: 8", "samples: 9"))
     assert _stale_stages(project) == set(PLANNER_STAGES)
-    # ...a gridworld param reruns the gridworld, then the claims table that reads its metrics...
-    text = text.replace("n_inits: 2\n", "n_inits: 3\n")
-    (project / "params.yaml").write_text(text)
-    rerun = _dvc(project, "repro")
-    assert "Running stage 'gridworld'" in rerun and "Running stage 'claims'" in rerun
-    assert rerun.count("Running stage") == 2
+    # ...a gridworld param, the gridworld alone (the claims table reads its metrics once it has run)...
+    (project / "params.yaml").write_text(text.replace("n_inits: 20\n", "n_inits: 21\n"))
+    assert _stale_stages(project) == {"gridworld"}
     # ...and a teacher param reruns the target data and what learns from it, never the experts.
     # The data stage runs for real; what learns from it is read off `dvc status` instead of
     # rerun (its 11 stages would take minutes).
     (project / "params.yaml").write_text(text.replace("flip_ratio: 0.0", "flip_ratio: 0.1"))
     assert _stale_stages(project) == {"data_target@Reacher-3joints-v0"}
-    _dvc(project, "repro", "data_target@Reacher-3joints-v0")
+    dvc(project, "repro", "data_target@Reacher-3joints-v0")
     # the task's copy of its inputs is next; what learns from it follows once it has run
     assert _stale_stages(project) == {"task_inputs@reacher-3joints"}
-    _dvc(project, "repro", "task_inputs@reacher-3joints")
+    dvc(project, "repro", "task_inputs@reacher-3joints")
     # the figures read only those stages' outputs: they rerun after them
     assert _stale_stages(project) == (set(CDPC_STAGES) - {"cdpc_figures@reacher-3joints"}) | set(SWEEP_STAGES)
-    assert "zero_dcc_loss_decoders" in _dvc(project, "metrics", "show")
-    assert "preferences.flip_ratio" in _dvc(project, "params", "diff")
+    assert "zero_dcc_loss_decoders" in dvc(project, "metrics", "show")
+    assert "preferences.flip_ratio" in dvc(project, "params", "diff")
 
 
 def test_stage_rejects_unknown_items(project_copy):

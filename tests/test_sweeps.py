@@ -15,7 +15,7 @@ import yaml
 
 from cdpc import config, stage
 from cdpc.study import condition_name
-from conftest import ROOT, params_error as _error, run_stages
+from conftest import ROOT, params_error as _error
 
 
 # ------------------------------------------------------------------ the params section
@@ -77,7 +77,7 @@ def test_a_method_must_read_the_swept_key(raw):
 @pytest.mark.parametrize("axis, value, expected", [
     ("tasks", ["reacher-3joints", "reacher-4joints"], "['reacher-4joints'] not in study.tasks"),
     ("tasks", ["reacher-9joints"], "distinct names from: reacher-3joints"),
-    ("seeds", [0, 7], "[7] not in study.seeds = [0, 1, 2]"),
+    ("seeds", [0, 7], "[7] not in study.seeds = [0, 1, 2, 3, 4]"),
     ("seeds", [0, 1.5], "distinct integers"),
 ])
 def test_a_sweep_runs_on_tasks_and_seeds_the_study_trains(raw, axis, value, expected):
@@ -245,27 +245,18 @@ def test_a_condition_not_in_params_is_refused(project_copy):
         stage.run("sweep_planner", "planner_noise/reacher-3joints/0/0.2", root=project)
 
 
-PREREQUISITES = (("expert_source", "Reacher-obsreward-v0"), ("expert_target", "Reacher-3joints-v0"),
-                 ("data_source", "Reacher-obsreward-v0"), ("data_target", "Reacher-3joints-v0"),
-                 ("task_inputs", "reacher-3joints"), ("models", "reacher-3joints/0"), ("decoder", "reacher-3joints/0/cdpc"))
-
-
-def test_a_sweep_runs_end_to_end_on_validation_episodes(project_copy):
-    """Two conditions of planner_noise and its figures, in a smoke copy (its sweep is two values)."""
+def test_a_sweep_runs_end_to_end_on_validation_episodes(smoke_pipeline):
+    """Two conditions of planner_noise and its figures, as the shared smoke pipeline ran them."""
     from cdpc import evaluate
     from cdpc.models import StateDecoder
     from cdpc.protocol import Protocol
     from cdpc.study import SweepFiles, TaskFiles
     from cdpc.threads import torch_threads
 
-    project = project_copy(profile="smoke", overrides={"sweeps": {"planner_noise": {"episodes": 2}}})
+    project = smoke_pipeline.root
     params = config.load(project / "params.yaml")
     sweep = params.sweeps["planner_noise"]
-    assert sweep.values == [0.0, 0.1] and sweep.seeds == [0]
-    run_stages(project, PREREQUISITES)
-    for value in sweep.values:
-        stage.run("sweep_planner", f"planner_noise/reacher-3joints/0/{condition_name(value)}", root=project)
-    stage.run("sweep_figures", "planner_noise", root=project)
+    assert sweep.values == [0.0, 0.1] and sweep.seeds == [0] and sweep.episodes == 2
 
     files = SweepFiles(project, "planner_noise")
     conditions = {value: json.loads(files.condition("reacher-3joints", 0, value).read_text()) for value in sweep.values}
