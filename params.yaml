@@ -18,7 +18,7 @@ gridworld:            # the CII toy of Fig. 1 / App. A (stage: gridworld)
 study:                # the MuJoCo / robosuite stages
   tasks:              # task: its source and target env, as cdpc.envs.pairs names them (checked)
     reacher-3joints: {source: Reacher-obsreward-v0, target: Reacher-3joints-v0}
-  seeds: [0, 1, 2]     # learning seeds of the CDPC stages (experts and data have their own)
+  seeds: [0, 1, 2, 3, 4]  # learning seeds of the CDPC stages (experts and data have their own)
 
 experts:              # SAC experts: pi_src for sources, the D_tar expert for targets
   seed: 0

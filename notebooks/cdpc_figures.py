@@ -25,7 +25,7 @@
 
 # %% tags=["parameters"]
 task = "reacher-3joints"
-seeds = [0, 1, 2]
+seeds = [0, 1, 2, 3, 4]
 
 # %%
 from cdpc.stage import check_inputs

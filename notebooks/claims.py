@@ -35,7 +35,7 @@
 
 # %% tags=["parameters"]
 tasks = {"reacher-3joints": {"source": "Reacher-obsreward-v0", "target": "Reacher-3joints-v0"}}  # study.tasks
-seeds = [0, 1, 2]
+seeds = [0, 1, 2, 3, 4]
 
 # %%
 from cdpc.stage import check_inputs

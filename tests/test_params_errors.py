@@ -224,10 +224,10 @@ def test_a_string_for_a_list_names_the_key_and_the_list_form(raw, key, value):
 
 def test_a_string_for_a_list_in_the_file(tmp_path):
     path = tmp_path / "params.yaml"
-    path.write_text((ROOT / "params.yaml").read_text().replace("seeds: [0, 1, 2]", "seeds: 0, 1, 2"))
+    path.write_text((ROOT / "params.yaml").read_text().replace("seeds: [0, 1, 2, 3, 4]", "seeds: 0, 1, 2, 3, 4", 1))
     message = _load_error(path)
-    assert message.startswith(f"{path}: study.seeds = '0, 1, 2' is not allowed")
-    assert message.endswith("; a YAML list is written [0, 1, 2]")
+    assert message.startswith(f"{path}: study.seeds = '0, 1, 2, 3, 4' is not allowed")
+    assert message.endswith("; a YAML list is written [0, 1, 2, 3, 4]")
 
 
 # ------------------------------------------------------------------ the file
