@@ -1,4 +1,5 @@
-"""Shared test helpers: the project root, params sections, and a copy of the project to run stages in."""
+"""Shared test helpers: the project root, params sections, a copy of the project to run stages in,
+`dvc` in such a copy, and the smoke pipeline that one `dvc repro` builds for the whole session."""
 
 from __future__ import annotations
 
@@ -153,7 +154,7 @@ def smoke_pipeline(tmp_path_factory) -> SmokePipeline:
             try:
                 log_text = _build_smoke_pipeline(root)
             except BaseException as err:
-                failure.write_text(str(err))
+                failure.write_text(f"{type(err).__name__}: {err}")
                 raise
             log.write_text(log_text)
     return SmokePipeline(root, log.read_text())
@@ -181,7 +182,7 @@ def pytest_collection_modifyitems(items: list) -> None:
     items.sort(key=rank)  # stable: the rest keep their order
     # the first worker's second test runs after the pipeline's build: a short one
     short = next((i for i, item in enumerate(items) if rank(item) == len(LONG_TESTS)), None)
-    if short is not None:
+    if items and items[0].name == LONG_TESTS[0] and short is not None:
         items.insert(1, items.pop(short))
 
 

@@ -15,9 +15,7 @@ import json
 import math
 
 import pandas as pd
-import pytest
 
-from cdpc import stage
 from cdpc.envs import ENV_IDS, make_env
 from cdpc.envs.pairs import task_envs
 from cdpc.experts import save_expert
@@ -25,6 +23,7 @@ from conftest import run_stages
 
 HALFCHEETAH = {
     "study": {"tasks": task_envs(["halfcheetah-3legs"])},
+    # the experts' budgets are checked against study.tasks, though stand-ins replace the experts here
     "experts": {"source_steps": {"HalfCheetah-obsreward-v0": 200}, "target_steps": {"HalfCheetah-3legs-v0": 200},
                 "eval_episodes": 1, "eval_every": 200, "checkpoint_every": 200},
     "data": {"transitions": 1200, "source_transitions": 400, "max_episode_steps": 40},

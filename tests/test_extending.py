@@ -22,6 +22,8 @@ DOC = ROOT / "docs" / "extending.md"
 BLOCK = re.compile(r"^(`{3,})\w+ \{([^}]*)\}\n(.*?)^\1$", re.M | re.S)
 ATTRIBUTE = re.compile(r"""(\w+)(?:=(?:"([^"]*)"|'([^']*)'))?""")
 TASK = "reacher-3joints"
+
+
 def doc_blocks() -> list[tuple[dict, str]]:
     return [({name: double or single for name, double, single in ATTRIBUTE.findall(header)}, text)
             for _, header, text in BLOCK.findall(DOC.read_text())]

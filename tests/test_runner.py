@@ -61,8 +61,6 @@ def test_every_output_is_persist_so_dvc_never_deletes_one():
     """DVC deletes non-persist outputs before the command, i.e. before any validation."""
     import yaml
 
-    from conftest import ROOT, git_init
-
     for name, spec in yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"].items():
         body = spec.get("do", spec)
         for kind in ("outs", "metrics", "plots"):

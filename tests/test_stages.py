@@ -106,7 +106,7 @@ def _stale_stages(project) -> set[str]:
 
 
 def test_dvc_repro_is_incremental(smoke_pipeline, tmp_path):
-    """repro runs every stage; a second repro does nothing; a param reruns only its readers."""
+    """repro runs every stage; a second repro does nothing; a param makes only its readers stale."""
     first = smoke_pipeline.repro_log
     for name in (*CORE_STAGES, *CDPC_STAGES, *SWEEP_STAGES, *SWEEP_FIGURES, "claims", "morphologies"):
         assert f"Running stage '{name}'" in first, name
@@ -134,9 +134,16 @@ def test_dvc_repro_is_incremental(smoke_pipeline, tmp_path):
     # (rerunning them takes minutes; what reads their outputs follows, as the last step shows)...
     (project / "params.yaml").write_text(text.replace("samples: 8", "samples: 9"))
     assert _stale_stages(project) == set(PLANNER_STAGES)
-    # ...a gridworld param, the gridworld alone (the claims table reads its metrics once it has run)...
+    # ...a gridworld param, the gridworld alone; the claims table follows once the gridworld's
+    # metrics change (here: as if it had rerun)...
     (project / "params.yaml").write_text(text.replace("n_inits: 20\n", "n_inits: 21\n"))
     assert _stale_stages(project) == {"gridworld"}
+    (project / "params.yaml").write_text(text)
+    metrics = project / "metrics" / "gridworld.json"
+    original = metrics.read_bytes()
+    metrics.write_bytes(original + b"\n")
+    assert _stale_stages(project) == {"gridworld", "claims"}  # gridworld: its output changed
+    metrics.write_bytes(original)
     # ...and a teacher param reruns the target data and what learns from it, never the experts.
     # The data stage runs for real; what learns from it is read off `dvc status` instead of
     # rerun (its 11 stages would take minutes).
