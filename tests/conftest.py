@@ -92,11 +92,16 @@ def project_copy(tmp_path: Path):
     return lambda **kw: make_project_copy(tmp_path, **kw)
 
 
-def dvc(project: Path, *args: str) -> str:
-    """`dvc ARGS` in `project`, its stdout; the stages' `python` is this environment's, as in an activated venv."""
+def dvc_process(project: Path, *args: str) -> subprocess.CompletedProcess:
+    """`dvc ARGS` run in `project`; the stages' `python` is this environment's, as in an activated venv."""
     path = f"{os.path.dirname(sys.executable)}{os.pathsep}{os.environ['PATH']}"
-    result = subprocess.run([sys.executable, "-m", "dvc", *args], cwd=project, capture_output=True, text=True,
-                            env={**os.environ, "PATH": path})
+    return subprocess.run([sys.executable, "-m", "dvc", *args], cwd=project, capture_output=True, text=True,
+                          env={**os.environ, "PATH": path})
+
+
+def dvc(project: Path, *args: str) -> str:
+    """`dvc ARGS` in `project`, which must succeed: its stdout."""
+    result = dvc_process(project, *args)
     assert result.returncode == 0, result.stdout + result.stderr
     return result.stdout
 

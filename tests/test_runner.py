@@ -19,7 +19,7 @@ import pytest
 
 from cdpc import stage
 from cdpc.stage import GuardedOutputs
-from conftest import ROOT, git_init
+from conftest import ROOT, dvc_process, git_init
 
 
 def snapshot(root: Path, folders=("metrics", "figures", "data")) -> dict[str, str]:
@@ -174,12 +174,6 @@ def test_guarded_outputs_start_a_plain_stage_from_nothing(tmp_path):
     assert sorted(p.name for p in out.iterdir()) == ["new.png"]
 
 
-def _dvc_repro(project: Path, *targets: str) -> subprocess.CompletedProcess:
-    path = f"{os.path.dirname(sys.executable)}{os.pathsep}{os.environ['PATH']}"
-    return subprocess.run([sys.executable, "-m", "dvc", "repro", *targets], cwd=project, capture_output=True,
-                          text=True, env={**os.environ, "PATH": path})
-
-
 def test_plain_dvc_repro_with_a_bad_param_deletes_nothing(project_copy):
     """The issue's case: `data.expert_ratio: 1.5`, then `dvc repro data_target@…`, lost the dataset."""
     project = git_init(project_copy(profile="smoke"))
@@ -192,7 +186,7 @@ def test_plain_dvc_repro_with_a_bad_param_deletes_nothing(project_copy):
     before = snapshot(project, folders=("data", "metrics"))
     text = (project / "params.yaml").read_text()
     (project / "params.yaml").write_text(text.replace("expert_ratio: 0.2", "expert_ratio: 1.5", 1))
-    result = _dvc_repro(project, "--single-item", "data_target@Reacher-3joints-v0")
+    result = dvc_process(project, "repro", "--single-item", "data_target@Reacher-3joints-v0")
     assert result.returncode != 0
     errors = [line for line in result.stderr.splitlines() if line.startswith("error:")]
     assert len(errors) == 1 and "data.expert_ratio = 1.5" in errors[0], result.stderr
