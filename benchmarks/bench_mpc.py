@@ -1,7 +1,7 @@
 """Benchmark one cross-domain MPC control step of each planner (issue 5's speed target).
 
     .venv/bin/python benchmarks/bench_mpc.py [--repeats 20] [--threads 1 2] [--samples 50 1000]
-                                             [--device cpu|cuda]
+                                             [--episodes 20] [--device cpu|cuda]
 
 A control step = everything the agent does between observing s_t and acting, at h = 20 on
 Reacher-3joints sizes (target state 13, action 3; source state 10, source action 2): the agent
@@ -15,10 +15,13 @@ of `cdpc.imagination.Imagination` (the models' inference forms, one LSTM call):
   one member, members batched in one bmm), decoded by a 1-layer LSTM(128) + MLP 128-64-10, and
   scored by the decoded source return (torch Reacher source reward, zero source actions).
 The models are the project's own (cdpc.models) with random weights: only the time matters.
-Median wall time of --repeats steps after warm-up. `--hidden 200 --layers 3` gives the default
+Median wall time of --repeats steps after warm-up. A second table times lockstep evaluation
+(issue 17): one control step of --episodes episodes planned together (`plan` on a batch of
+states, every episode's candidates in one batch), divided by the episode count: the amortised
+cost of one episode's step. Target: <= 2 ms at m = 50 with 20 episodes. `--hidden 200 --layers 3` gives the default
 profile's dynamics model.
 Targets (issue 5): <= 5 ms at m = 50, <= 20 ms at m = 1000 (the authors' code: 237 ms at m = 50).
-A second table times the planners alone on a toy score (-|actions|², no models): the
+A third table times the planners alone on a toy score (-|actions|², no models): the
 planners' own overhead, separated from the cost of the models they call.
 A last table gives the compute floor: the multiply-adds of one paper-planner control step,
 counted from the models' layer shapes, divided by the fp32 matrix-product rate measured on
@@ -86,6 +89,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=20)
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--samples", type=int, nargs="+", default=[50, 1000])
+    parser.add_argument("--episodes", type=int, nargs="+", default=[20], help="episodes in lockstep")
     parser.add_argument("--iterations", type=int, default=3, help="CEM/MPPI iterations (m samples each)")
     parser.add_argument("--layers", type=int, default=5, help="hidden layers per dynamics member")
     parser.add_argument("--hidden", type=int, default=250, help="width of the dynamics members' layers")
@@ -124,6 +128,18 @@ def main() -> None:
             return f"{median_ms(lambda: agent.plan(state), args.repeats, device=device):.1f}"
 
     table("one control step of the agent (ms)", agent_step)
+
+    for episodes in args.episodes:
+        states = torch.randn(episodes, D_TAR, device=device)
+
+        def lockstep_step(planner) -> str:
+            agent = mpc.CrossDomainMPC(planner, policy, dynamics, decoder, reacher_reward, A_SRC)
+            agent.reset(range(episodes))
+            with torch.inference_mode():
+                return f"{median_ms(lambda: agent.plan(states), args.repeats, device=device) / episodes:.2f}"
+
+        print()
+        table(f"lockstep: one control step of {episodes} episodes together, per episode (ms)", lockstep_step)
 
     nominal = torch.zeros(HORIZON, A_TAR, device=device)
     noise_only = lambda noise: noise.to(device)  # noqa: E731  (random shooting's candidates: the noise itself)

@@ -29,30 +29,28 @@ import torch
 from cdpc.data import PaddedEpisodes, PreferenceLabels
 from cdpc.experts import evaluate_returns
 from cdpc.returns import decoded_source_return
+from cdpc.rollouts import LockstepPolicy, Stateless, as_seeds
 
 EVALUATION_SEED = 0
 VALIDATION_SEED = 500_000
 
 
-def zero_policy(action_dim: int) -> Callable[[np.ndarray], np.ndarray]:
-    def act(obs: np.ndarray) -> np.ndarray:
-        return np.zeros(action_dim, dtype=np.float32)
-
-    return act
+def zero_policy(action_dim: int) -> Stateless:
+    return Stateless(lambda observations: np.zeros((*np.shape(observations)[:-1], action_dim), dtype=np.float32))
 
 
-class RandomPolicy:
-    """Uniform actions in [low, high]; reseeded at every episode (reproducible per episode)."""
+class RandomPolicy(LockstepPolicy):
+    """Uniform actions in [low, high]; one stream per episode, seeded by its reset seed."""
 
     def __init__(self, low, high):
         self.low, self.high = np.asarray(low, dtype=np.float32), np.asarray(high, dtype=np.float32)
-        self.rng = np.random.default_rng(0)
+        self.reset(0)
 
-    def reset(self, seed: int) -> None:
-        self.rng = np.random.default_rng([seed, 0x7A4D])
+    def reset(self, seeds) -> None:
+        self.rngs = [np.random.default_rng([seed, 0x7A4D]) for seed in as_seeds(seeds)]
 
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        return self.rng.uniform(self.low, self.high).astype(np.float32)
+    def act(self, observations: np.ndarray, episodes: np.ndarray) -> np.ndarray:
+        return np.stack([self.rngs[e].uniform(self.low, self.high).astype(np.float32) for e in episodes])
 
 
 def episode_returns(policy: Callable, env_id: str, episodes: int, *, validation: bool = False,

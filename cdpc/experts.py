@@ -44,6 +44,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import Logger
 from tqdm import tqdm  # plain text bar: readable in logs and in papermill's captured stderr
 
+from cdpc import rollouts
 from cdpc.config import SACParams
 from cdpc.envs import make_env
 from cdpc.io import read_bytes_verified, verify_file, write_bytes_verified, write_text
@@ -113,17 +114,20 @@ def expert_policy(
 ) -> Callable[[np.ndarray], np.ndarray]:
     """The expert as a plain function obs -> action (one obs, or a batch of obs).
 
-    deterministic=True gives the mean action (evaluation). deterministic=False samples from
+    deterministic=True gives the mean action (evaluation), as a `cdpc.rollouts.Stateless` policy
+    (also callable on one obs). deterministic=False samples from
     SAC's squashed Gaussian, as the target dataset's expert part does (DESIGN.md).
 
     Without a seed, stochastic sampling uses torch's global RNG (as SB3's `predict` does).
     With a seed, the noise comes from a private generator, so the actions are reproducible
     whatever else in the process draws random numbers.
     """
-    if deterministic or seed is None:
+    if deterministic:  # memoryless: every evaluation episode can act in one batch (cdpc.rollouts)
+        return rollouts.Stateless(lambda observations: model.predict(observations, deterministic=True)[0])
+    if seed is None:
 
         def act(obs: np.ndarray) -> np.ndarray:
-            action, _ = model.predict(obs, deterministic=deterministic)
+            action, _ = model.predict(obs, deterministic=False)
             return action
 
         return act
@@ -160,39 +164,21 @@ def policy_actions(model: SAC, observations: torch.Tensor, *, deterministic: boo
     return low + 0.5 * (squashed + 1.0) * (high - low)  # SB3's unscale_action
 
 
-def _episode_returns(policy: Callable[[np.ndarray], np.ndarray], env, episodes: int, seed: int,
-                     progress: str | None = None) -> np.ndarray:
-    """Undiscounted returns of `episodes` episodes in `env`, episode i reset with seed + i."""
-    returns = np.zeros(episodes, dtype=np.float64)
-    for i in tqdm(range(episodes), desc=progress, disable=progress is None, leave=False):
-        obs, _ = env.reset(seed=seed + i)
-        if hasattr(policy, "reset"):  # a stateful agent (the MPC planner) starts each episode afresh
-            policy.reset(seed + i)
-        done = False
-        while not done:
-            obs, reward, terminated, truncated, _ = env.step(policy(obs))
-            returns[i] += float(reward)
-            done = terminated or truncated
-    return returns
-
-
 def evaluate_returns(
     policy: Callable[[np.ndarray], np.ndarray], env_id: str, episodes: int, seed: int, *,
     env_kwargs: dict | None = None, progress: str | None = None,
 ) -> np.ndarray:
     """Undiscounted true returns of `policy` in a fresh `env_id`, episode i reset with seed + i.
 
-    A policy with a `reset(seed)` method is reset before each episode. env_kwargs go to
+    A `cdpc.rollouts.LockstepPolicy` runs every episode together; a plain policy one episode
+    after another, reset before each with `reset(seed)` if it has one. env_kwargs go to
     gym.make (e.g. max_episode_steps); progress: a bar's label (None: no bar).
     Evaluation may read the true reward: it measures, it does not learn (reward firewall).
     """
     if episodes <= 0:
         raise ValueError(f"episodes must be positive, got {episodes}")
-    env = make_env(env_id, **(env_kwargs or {}))
-    try:
-        return _episode_returns(policy, env, episodes, seed, progress)
-    finally:
-        env.close()
+    return rollouts.episode_returns(policy, lambda: make_env(env_id, **(env_kwargs or {})),
+                                    range(seed, seed + episodes), progress=progress)
 
 
 # --------------------------------------------------------------------------------------
@@ -364,7 +350,8 @@ def train_expert(
             policy = expert_policy(model, deterministic=True)
 
             def evaluate(step: int) -> None:
-                returns = _episode_returns(policy, eval_env, eval_episodes, seed + EVAL_SEED_OFFSET)
+                returns = rollouts.sequential_returns(policy, eval_env, range(seed + EVAL_SEED_OFFSET,
+                                                                             seed + EVAL_SEED_OFFSET + eval_episodes))
                 curve.append({"step": step, "return_mean": float(returns.mean()), "return_std": float(returns.std())})
 
             steps = resumed_from

@@ -55,6 +55,10 @@ class Imagination:
       (a `cdpc.mpc.ScoreFn` for CEM/MPPI via `lambda actions: imagination.score(state, actions)`).
     - `nominal(state [d])` -> actions [h, a]: the noise-free closed-loop BC sequence.
 
+    Each also takes E states [E, d] (and [E, m, h, a] sequences) and answers for all E episodes
+    in one pass (lockstep evaluation, `cdpc.mpc.plan_lockstep`): the episodes' candidates sit
+    side by side in the ensemble layout, so each gets what it would get alone.
+
     Score = `decoded_source_return` of the decoded imagined trajectory (Σ_{t<h} γ^t
     r_src(x_t, 0, x_{t+1}); zero source actions: there is no action correspondence).
     """
@@ -102,78 +106,103 @@ class Imagination:
     @torch.no_grad()
     def closed_loop(self, state: torch.Tensor, noise: torch.Tensor
                     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """(actions [m, h, a], target states [m, h+1, d], scores [m]) of m noisy BC rollouts."""
-        state = self._check_state(state)
-        m = self._check_sequences("noise", noise)
-        noise = self._to_layout(noise.to(self.device, torch.float32))
-        actions, states = self._rollout(state, noise, closed_loop=True)
-        scores = self._score_layout(states)
-        return self._from_layout(actions, m), self._from_layout(states, m), self._scores_from_layout(scores, m)
+        """(actions [m, h, a], target states [m, h+1, d], scores [m]) of m noisy BC rollouts.
+
+        Batched over episodes: states [E, d] and noise [E, m, h, a] give [E, m, ...] and scores
+        [E, m], every episode's candidates in one pass.
+        """
+        states, single = self._check_states(state)
+        m = self._check_sequences("noise", noise, states.shape[0], single)
+        noise = self._to_layout(noise.to(self.device, torch.float32).reshape(-1, m, self.horizon, self.action_dim))
+        actions, imagined = self._rollout(states, noise, closed_loop=True)
+        scores = self._score_layout(imagined)
+        out = self._from_layout(actions, m), self._from_layout(imagined, m), self._scores_from_layout(scores, m)
+        return tuple(x[0] for x in out) if single else out
 
     @torch.no_grad()
     def score(self, state: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """Cross-domain return [m] of the given action sequences [m, h, a] (open loop)."""
-        state = self._check_state(state)
-        m = self._check_sequences("actions", actions)
-        _, states = self._rollout(state, self._to_layout(actions.to(self.device, torch.float32)),
-                                  closed_loop=False)
-        return self._scores_from_layout(self._score_layout(states), m)
+        """Cross-domain return [m] of the given action sequences [m, h, a] (open loop).
+
+        Batched over episodes: states [E, d] and actions [E, m, h, a] give scores [E, m].
+        """
+        states, single = self._check_states(state)
+        m = self._check_sequences("actions", actions, states.shape[0], single)
+        actions = actions.to(self.device, torch.float32).reshape(-1, m, self.horizon, self.action_dim)
+        _, imagined = self._rollout(states, self._to_layout(actions), closed_loop=False)
+        scores = self._scores_from_layout(self._score_layout(imagined), m)
+        return scores[0] if single else scores
 
     @torch.no_grad()
     def nominal(self, state: torch.Tensor) -> torch.Tensor:
-        """The noise-free closed-loop BC sequence [h, a] from `state` (clamped to the bounds)."""
-        state = self._check_state(state)
-        zero_noise = torch.zeros(self.horizon, 1, 1, self.action_dim, device=self.device)
-        actions, _ = self._rollout(state, zero_noise, closed_loop=True, dynamics=self._nominal_dynamics)
-        return actions[:, 0, 0]
+        """The noise-free closed-loop BC sequence [h, a] from `state` [d] (clamped to the bounds);
+        [E, h, a] from states [E, d]."""
+        states, single = self._check_states(state)
+        zero_noise = torch.zeros(self.horizon, 1, states.shape[0], self.action_dim, device=self.device)
+        actions, _ = self._rollout(states, zero_noise, closed_loop=True, dynamics=self._nominal_dynamics)
+        actions = actions[:, 0].transpose(0, 1)  # [h, 1, E, a] -> [E, h, a]
+        return actions[0] if single else actions
 
     # ------------------------------------------------------------------ checks (once per call)
 
-    def _check_state(self, state: torch.Tensor) -> torch.Tensor:
-        if not isinstance(state, torch.Tensor) or state.shape != (self.state_dim,):
+    def _check_states(self, state: torch.Tensor) -> tuple[torch.Tensor, bool]:
+        """(states [E, d] on the device, whether one state [d] was given)."""
+        if not isinstance(state, torch.Tensor) or state.ndim not in (1, 2) or state.shape[-1] != self.state_dim \
+                or state.shape[0] < 1:
             shape = tuple(state.shape) if isinstance(state, torch.Tensor) else type(state).__name__
-            raise ValueError(f"state must be a tensor of shape [{self.state_dim}], got {shape}")
-        return state.to(self.device, torch.float32)
-
-    def _check_sequences(self, name: str, x: torch.Tensor) -> int:
-        if not isinstance(x, torch.Tensor) or x.ndim != 3 or x.shape[0] < 1 \
-                or x.shape[1:] != (self.horizon, self.action_dim):
-            shape = tuple(x.shape) if isinstance(x, torch.Tensor) else type(x).__name__
-            raise ValueError(f"{name} must be a tensor of shape [m >= 1, {self.horizon}, {self.action_dim}], "
+            raise ValueError(f"state must be a tensor of shape [{self.state_dim}] or [E, {self.state_dim}], "
                              f"got {shape}")
-        return x.shape[0]
+        single = state.ndim == 1
+        return state.to(self.device, torch.float32).reshape(-1, self.state_dim), single
+
+    def _check_sequences(self, name: str, x: torch.Tensor, episodes: int, single: bool) -> int:
+        """The candidate count m of sequences [m, h, a] (one state) or [E, m, h, a] (E states)."""
+        lead = () if single else (episodes,)
+        if not isinstance(x, torch.Tensor) or x.ndim != 3 + len(lead) or x.shape[:len(lead)] != lead \
+                or x.shape[len(lead)] < 1 or x.shape[len(lead) + 1:] != (self.horizon, self.action_dim):
+            shape = tuple(x.shape) if isinstance(x, torch.Tensor) else type(x).__name__
+            expected = ", ".join(map(str, lead + ("m >= 1", self.horizon, self.action_dim)))
+            raise ValueError(f"{name} must be a tensor of shape [{expected}], got {shape}")
+        return x.shape[len(lead)]
 
     # ------------------------------------------------------------------ the ensemble layout
 
     def _to_layout(self, sequences: torch.Tensor) -> torch.Tensor:
-        """[m, h, a] -> [h, M, rows, a] with candidate i = row·M + member, padded with zeros."""
-        m, members = sequences.shape[0], self.members
+        """[E, m, h, a] -> [h, M, E·rows, a]: episode e's candidate i = row·M + member sits in
+        row e·rows + row of `member`, each episode's m padded with zeros to rows·M."""
+        episodes, m, members = sequences.shape[0], sequences.shape[1], self.members
         rows = -(-m // members)
         if rows * members != m:
-            sequences = torch.cat([sequences, sequences.new_zeros(rows * members - m, *sequences.shape[1:])])
-        return sequences.view(rows, members, self.horizon, -1).permute(2, 1, 0, 3).contiguous()
+            sequences = torch.cat([sequences, sequences.new_zeros(episodes, rows * members - m, *sequences.shape[2:])],
+                                  dim=1)
+        return (sequences.view(episodes, rows, members, self.horizon, -1).permute(3, 2, 0, 1, 4)
+                .reshape(self.horizon, members, episodes * rows, -1))
 
     def _from_layout(self, x: torch.Tensor, m: int) -> torch.Tensor:
-        """[T, M, rows, ·] -> [m, T, ·] in candidate order (drops the padding)."""
-        steps = x.shape[0]
-        return x.permute(2, 1, 0, 3).reshape(-1, steps, x.shape[-1])[:m]
+        """[T, M, E·rows, ·] -> [E, m, T, ·] in candidate order (drops the padding)."""
+        steps, members = x.shape[0], x.shape[1]
+        rows = -(-m // members)
+        episodes = x.shape[2] // rows
+        return (x.view(steps, members, episodes, rows, -1).permute(2, 3, 1, 0, 4)
+                .reshape(episodes, rows * members, steps, -1)[:, :m])
 
     def _scores_from_layout(self, scores: torch.Tensor, m: int) -> torch.Tensor:
-        """[M, rows] -> [m]."""
-        return scores.t().reshape(-1)[:m]
+        """[M, E·rows] -> [E, m]."""
+        members = scores.shape[0]
+        rows = -(-m // members)
+        return scores.view(members, -1, rows).permute(1, 2, 0).reshape(-1, rows * members)[:, :m]
 
     # ------------------------------------------------------------------ the computation
 
-    def _rollout(self, state: torch.Tensor, inputs: torch.Tensor, closed_loop: bool,
+    def _rollout(self, start: torch.Tensor, inputs: torch.Tensor, closed_loop: bool,
                  dynamics=None) -> tuple[torch.Tensor, torch.Tensor]:
-        """Roll [h, M', rows, a] inputs (noise if closed_loop, else actions) from `state`.
+        """Roll [h, M', E·rows, a] inputs (noise if closed_loop, else actions) from the E states `start`.
 
-        Returns (actions [h, M', rows, a], states [h+1, M', rows, d]) under `dynamics` (M'
-        members; default: the whole ensemble).
+        Returns (actions [h, M', E·rows, a], states [h+1, M', E·rows, d]) under `dynamics` (M'
+        members; default: the whole ensemble); row block e starts from start[e].
         """
         dynamics = self._dynamics if dynamics is None else dynamics
         states = torch.empty(self.horizon + 1, dynamics.members, inputs.shape[2], self.state_dim, device=self.device)
-        states[0] = state
+        states[0] = start.repeat_interleave(inputs.shape[2] // start.shape[0], dim=0)
         actions = torch.empty_like(inputs) if closed_loop else inputs
         for t in range(self.horizon):
             if closed_loop:

@@ -13,6 +13,12 @@ The optimisers here never see dynamics, decoders or rewards: they see one functi
 which scores a whole batch of action sequences in one call (mbrl-lib style), and the nominal
 sequence to search around. The score has one home, `cdpc.imagination.Imagination`.
 
+Lockstep: evaluation runs its episodes together (`cdpc.rollouts`), one planner per episode. A
+planner's search is written as a generator in the ask/tell style of black-box optimisers: it
+yields what it wants scored (`Ask`) and receives the scores, so `plan_lockstep` can gather
+every episode's candidates into one call of a batched score, [E, N, h, a] -> [E, N]. Each
+planner keeps its own seeded generator, so an episode's plans do not depend on the others.
+
 - `RandomShooting`: the paper's planner. Its candidates are either the nominal sequence plus
   Gaussian noise, or, given `propose`, the caller's candidates built from the planner's noise
   (the paper's: noisy BC actions through the learned dynamics, closed loop). Noise on the
@@ -27,13 +33,15 @@ proposal, learned dynamics, decoder and planner together.
 
 from __future__ import annotations
 
-from typing import Callable, Sequence
+import copy
+from typing import Callable, Generator, NamedTuple, Sequence
 
 import numpy as np
 import torch
 
 from cdpc.config import NOISE_ON, PLANNERS, MPCParams
 from cdpc.imagination import Imagination
+from cdpc.rollouts import LockstepPolicy, as_seeds
 
 ScoreFn = Callable[[torch.Tensor], torch.Tensor]
 """Scores a batch of action sequences: [N, h, a] -> [N], higher is better."""
@@ -44,7 +52,21 @@ Nominal = torch.Tensor | Callable[[], torch.Tensor]
 Propose = Callable[[torch.Tensor], torch.Tensor]
 """Candidates built around the planner's noise: noise [m, h, a] -> action sequences [m, h, a]."""
 
+BatchScoreFn = Callable[[torch.Tensor], torch.Tensor]
+"""Scores every episode's sequences at once: [E, N, h, a] -> [E, N]."""
+
 Bound = float | Sequence[float] | torch.Tensor
+
+
+class Ask(NamedTuple):
+    """What a search asks for: `score` these candidates [N, h, a], or `propose` candidates
+    [m, h, a] built from this noise (and receives them back, to clamp and then score)."""
+    what: str
+    tensor: torch.Tensor
+
+
+Search = Generator[Ask, torch.Tensor, torch.Tensor]
+"""A planner's search for one episode: yields Asks, is sent their answers, returns the best [h, a]."""
 
 
 # ------------------------------------------------------------------ shared machinery
@@ -53,9 +75,10 @@ Bound = float | Sequence[float] | torch.Tensor
 class Planner:
     """Common interface: `plan(nominal, score_fn) -> first action [a]` and `reset()`.
 
-    Subclasses implement `_optimise(init, nominal, score_fn) -> best sequence [h, a]`. The base
-    class validates shapes, builds the warm start, clamps to the action bounds and keeps the
-    last plan so the next control step can start from it shifted by one step.
+    Subclasses implement `_optimise(init, nominal) -> Search` (asking for scores of batches of
+    candidates, returning the best sequence [h, a]). The base class validates shapes, builds the
+    warm start, clamps to the action bounds and keeps the last plan so the next control step can
+    start from it shifted by one step.
     """
 
     warm_starts = True
@@ -85,18 +108,38 @@ class Planner:
         self.last_plan = None
         if seed is not None:
             self.seed = int(seed)
-            self._generators.clear()
+            self._generators = {}  # a new dict: a planner copied by `fresh` never shares its streams
 
-    def plan(self, nominal: Nominal, score_fn: ScoreFn, propose: Propose | None = None) -> torch.Tensor:
+    def fresh(self, seed: int) -> "Planner":
+        """A copy with the same settings, reset with `seed`: the planner of one more episode."""
+        planner = copy.copy(self)
+        planner.reset(seed)
+        return planner
+
+    def plan(self, nominal: Nominal | None, score_fn: ScoreFn, propose: Propose | None = None) -> torch.Tensor:
         """The first action [a] of the best sequence found around `nominal` [h, a].
 
         nominal may be a function that computes it: a planner that doesn't search around it
         never pays for it. propose: see `RandomShooting`; the open-loop optimisers ignore it.
+        The lockstep search of one episode (`plan_lockstep`).
         """
-        nominal = self._check_nominal(nominal() if callable(nominal) else nominal)
-        best = self._optimise(self._warm_start(nominal), nominal, score_fn)
-        self.last_plan = best.detach()
-        return best[0].clone()
+        def batch_nominal():
+            value = nominal() if callable(nominal) else nominal
+            return value[None] if isinstance(value, torch.Tensor) else value
+
+        def batch_score(candidates):
+            return self._checked_scores(score_fn(candidates[0]), candidates.shape[1])[None]
+
+        batch_propose = None if propose is None else (lambda noise: self._checked_proposal(propose(noise[0]))[None])
+        return plan_lockstep([self], batch_nominal, batch_score, batch_propose)[0]
+
+    def needs_nominal(self, proposing: bool) -> bool:
+        """Whether a search (with a caller's proposal, or not) reads the nominal sequence."""
+        return True
+
+    def search(self, nominal: torch.Tensor | None, proposing: bool) -> Search:
+        """This step's search around `nominal` [h, a] (checked; None if not `needs_nominal`)."""
+        return self._optimise(self._warm_start(nominal), nominal)
 
     # -- helpers for subclasses
 
@@ -142,17 +185,75 @@ class Planner:
             return nominal.clone()
         return torch.cat([previous[1:].to(nominal.dtype), nominal[-1:]], dim=0)
 
-    def _score(self, score_fn: ScoreFn, candidates: torch.Tensor) -> torch.Tensor:
-        """Call `score_fn` once on the whole batch and check it returned one score per sequence."""
-        scores = score_fn(candidates)
-        if not isinstance(scores, torch.Tensor) or scores.shape != (candidates.shape[0],):
+    @staticmethod
+    def _checked_scores(scores, count: int, lead: tuple[int, ...] = ()) -> torch.Tensor:
+        """`scores` if it is a tensor of shape [*lead, count], else a ValueError naming score_fn."""
+        if not isinstance(scores, torch.Tensor) or scores.shape != (*lead, count):
             shape = tuple(scores.shape) if isinstance(scores, torch.Tensor) else type(scores).__name__
-            raise ValueError(f"score_fn must return a tensor of shape [{candidates.shape[0]}], got {shape}")
-        # NaN scores (e.g. a diverged model rollout) must never win the argmax.
-        return torch.nan_to_num(scores.detach().to(candidates.dtype), nan=-torch.inf)
+            expected = ", ".join(map(str, (*lead, count)))
+            raise ValueError(f"score_fn must return a tensor of shape [{expected}], got {shape}")
+        return scores
 
-    def _optimise(self, init: torch.Tensor, nominal: torch.Tensor, score_fn: ScoreFn) -> torch.Tensor:
+    def _checked_proposal(self, candidates, lead: tuple[int, ...] = ()) -> torch.Tensor:
+        """`candidates` if they are [*lead, samples, horizon, a], else a ValueError naming propose."""
+        expected = (*lead, self.samples, self.horizon)
+        if not isinstance(candidates, torch.Tensor) or candidates.ndim != len(expected) + 1 \
+                or candidates.shape[:-1] != expected:
+            shape = tuple(candidates.shape) if isinstance(candidates, torch.Tensor) else type(candidates).__name__
+            raise ValueError(f"propose must return [{', '.join(map(str, expected))}, action_dim], got {shape}")
+        return candidates
+
+    def _optimise(self, init: torch.Tensor, nominal: torch.Tensor) -> Search:
         raise NotImplementedError
+
+
+def plan_lockstep(planners: Sequence[Planner], nominal, score: BatchScoreFn,
+                  propose: Callable[[torch.Tensor], torch.Tensor] | None = None) -> torch.Tensor:
+    """The first actions [E, a] of E planners (one per episode, the same settings) planning together.
+
+    nominal: the sequences [E, h, a] to search around, or a function computing them (called only
+    if the planners read them); score: [E, N, h, a] -> [E, N]; propose: noise [E, m, h, a] ->
+    candidates [E, m, h, a] (see `RandomShooting`). Every round of asks of the E searches is
+    answered by one call of `score` (or `propose`): the batch the cores can fill.
+    """
+    if not planners or any(type(planner) is not type(planners[0]) for planner in planners):
+        raise ValueError("plan_lockstep needs one or more planners of one kind (one per episode)")
+    proposing, count = propose is not None, len(planners)
+    nominals = [None] * count
+    if planners[0].needs_nominal(proposing):
+        value = nominal() if callable(nominal) else nominal
+        if value is None:
+            raise ValueError("give a nominal sequence or propose")
+        if not isinstance(value, torch.Tensor) or value.ndim != 3 or value.shape[0] != count:
+            shape = tuple(value.shape) if isinstance(value, torch.Tensor) else type(value).__name__
+            raise ValueError(f"nominal must be a tensor of shape [horizon, action_dim] per episode "
+                             f"([{count}, horizon, action_dim] in all), got {shape}")
+        nominals = [planner._check_nominal(sequence) for planner, sequence in zip(planners, value)]
+    searches = [planner.search(sequence, proposing) for planner, sequence in zip(planners, nominals)]
+    asks = [next(search) for search in searches]
+    while True:
+        batch = torch.stack([ask.tensor for ask in asks])
+        if {ask.what for ask in asks} == {"propose"}:
+            answers = planners[0]._checked_proposal(propose(batch), (count,))
+        elif {ask.what for ask in asks} == {"score"}:
+            scores = Planner._checked_scores(score(batch), batch.shape[1], (count,))
+            # NaN scores (e.g. a diverged model rollout) must never win the argmax.
+            answers = torch.nan_to_num(scores.detach().to(batch.dtype), nan=-torch.inf)
+        else:
+            raise RuntimeError("planners in lockstep asked for different things: they must share their settings")
+        asks, best = [], []
+        for search, answer in zip(searches, answers):
+            try:
+                asks.append(search.send(answer))
+            except StopIteration as done:
+                best.append(done.value)
+        if best and asks:
+            raise RuntimeError("planners in lockstep ended at different rounds: they must share their settings")
+        if best:
+            break
+    for planner, sequence in zip(planners, best):
+        planner.last_plan = sequence.detach()
+    return torch.stack([sequence[0] for sequence in best])
 
 
 def _check_positive(**values: float) -> None:
@@ -191,27 +292,24 @@ class RandomShooting(Planner):
         self.last_candidates: torch.Tensor | None = None
         self.last_scores: torch.Tensor | None = None
 
-    def plan(self, nominal: Nominal | None, score_fn: ScoreFn, propose: Propose | None = None) -> torch.Tensor:
-        """First action of the best candidate: noise around `nominal`, or `propose(noise)`."""
-        if propose is None:
-            if nominal is None:
-                raise ValueError("give a nominal sequence or propose")
-            return super().plan(nominal, score_fn)
+    def needs_nominal(self, proposing: bool) -> bool:
+        return not proposing
+
+    def search(self, nominal: torch.Tensor | None, proposing: bool) -> Search:
+        """Noise around `nominal`, or the caller's candidates built from the noise (`proposing`)."""
+        if not proposing:
+            return self._optimise(self._warm_start(nominal), nominal)
         if self.action_low.ndim != 1:
             raise ValueError("closed-loop candidates need per-dimension action bounds (they give the action size)")
-        candidates = propose(self._sequence_noise((self.samples, self.horizon, self.action_low.shape[0]),
-                                                  self.action_low))
-        if not isinstance(candidates, torch.Tensor) or candidates.ndim != 3 \
-                or candidates.shape[:2] != (self.samples, self.horizon):
-            shape = tuple(candidates.shape) if isinstance(candidates, torch.Tensor) else type(candidates).__name__
-            raise ValueError(f"propose must return [{self.samples}, {self.horizon}, action_dim], got {shape}")
-        best = self._select(self._clamp(candidates.detach()), score_fn)
-        self.last_plan = best
-        return best[0].clone()
+        return self._closed_loop()
 
-    def _optimise(self, init, nominal, score_fn):
-        return self._select(self._clamp(init.unsqueeze(0) + self._sequence_noise((self.samples, *init.shape), init)),
-                            score_fn)
+    def _closed_loop(self) -> Search:
+        noise = self._sequence_noise((self.samples, self.horizon, self.action_low.shape[0]), self.action_low)
+        candidates = yield Ask("propose", noise)
+        return (yield from self._select(self._clamp(candidates.detach())))
+
+    def _optimise(self, init, nominal):
+        return self._select(self._clamp(init.unsqueeze(0) + self._sequence_noise((self.samples, *init.shape), init)))
 
     def _sequence_noise(self, shape: Sequence[int], like: torch.Tensor) -> torch.Tensor:
         """Gaussian noise [m, h, a] of std noise_std, zero after the first step if noise_on is 'first'."""
@@ -220,8 +318,8 @@ class RandomShooting(Planner):
             noise[:, 1:] = 0.0
         return noise
 
-    def _select(self, candidates: torch.Tensor, score_fn: ScoreFn) -> torch.Tensor:
-        scores = self._score(score_fn, candidates)
+    def _select(self, candidates: torch.Tensor) -> Search:
+        scores = yield Ask("score", candidates)
         self.last_candidates, self.last_scores = candidates, scores
         return candidates[scores.argmax()]
 
@@ -250,7 +348,7 @@ class CEM(Planner):
         self.samples, self.elites, self.iterations = int(samples), int(elites), int(iterations)
         self.alpha, self.init_std = float(alpha), float(init_std)
 
-    def _optimise(self, init, nominal, score_fn):
+    def _optimise(self, init, nominal):
         mean = init
         std = torch.full_like(init, self.init_std)
         best, best_score = init, -torch.inf
@@ -258,7 +356,7 @@ class CEM(Planner):
             candidates = self._clamp(mean + std * self._noise((self.samples, *init.shape), init))
             if iteration == 0:
                 candidates[0], candidates[-1] = init, nominal  # samples >= 1; with 1, the nominal wins the slot
-            scores = self._score(score_fn, candidates)
+            scores = yield Ask("score", candidates)
             top_scores, top = scores.topk(self.elites)
             if top_scores[0] > best_score:
                 best, best_score = candidates[top[0]], top_scores[0]
@@ -284,13 +382,13 @@ class MPPI(Planner):
         self.samples, self.iterations = int(samples), int(iterations)
         self.temperature, self.noise_std = float(temperature), float(noise_std)
 
-    def _optimise(self, init, nominal, score_fn):
+    def _optimise(self, init, nominal):
         mean = init
         for iteration in range(self.iterations):
             candidates = self._clamp(mean + self.noise_std * self._noise((self.samples, *init.shape), init))
             if iteration == 0:
                 candidates[0], candidates[-1] = init, nominal
-            scores = self._score(score_fn, candidates)
+            scores = yield Ask("score", candidates)
             weights = torch.softmax(scores / self.temperature, dim=0)
             if not torch.isfinite(weights).all():  # every score -inf: keep the mean
                 continue
@@ -301,51 +399,70 @@ class MPPI(Planner):
 # ------------------------------------------------------------------ the agent
 
 
-class CrossDomainMPC:
+class CrossDomainMPC(LockstepPolicy):
     """The agent of Fig. 3 / Alg. 2: plan in the target with learned models, score in the source.
 
     At each observation s_t: the BC policy proposes, the learned target dynamics imagine
     (candidate i through member i mod M), the decoder maps the imagined target trajectories
-    to source states, and `planner` keeps the first action of the best-scored sequence: the
+    to source states, and the planner keeps the first action of the best-scored sequence: the
     decoded source return, undiscounted as in the authors' code (`cdpc.imagination`).
 
     With `RandomShooting`, the candidates are the paper's closed-loop ones: BC through the
     dynamics with the planner's Gaussian noise. CEM and MPPI search open-loop action sequences
     around the noise-free BC sequence instead. The imagination copies the models' weights,
     so build a new agent after changing them.
-    Call as agent(obs) -> action (numpy); `reset(seed)` before each episode.
+
+    A `cdpc.rollouts.LockstepPolicy`: `reset(seeds)` gives each episode its own planner (a copy of
+    `planner` with that seed), and `act` plans every running episode in one batch
+    (`plan_lockstep`). One episode: `reset(seed)`, then agent(obs) -> action (numpy).
     """
 
     def __init__(self, planner: Planner, bc, dynamics, decoder, source_reward: Callable, source_action_dim: int):
-        self.planner = planner
+        self.planners = [planner]
         self.device = dynamics.device
         self.imagination = Imagination(bc.eval(), dynamics.eval(), decoder.eval(), source_reward, source_action_dim,
                                        planner.horizon, 1.0, planner.action_low, planner.action_high)
 
-    def reset(self, seed: int | None = None) -> None:
-        self.planner.reset(seed)
+    @property
+    def planner(self) -> Planner:
+        """The planner of the first (or only) episode."""
+        return self.planners[0]
+
+    def reset(self, seeds: int | Sequence[int] | None = None) -> None:
+        """Start episodes: one seed, or one per episode of a lockstep batch (None: keep the seed)."""
+        if seeds is None:
+            for planner in self.planners:
+                planner.reset()
+            return
+        self.planners = [self.planners[0].fresh(seed) for seed in as_seeds(seeds)]
 
     @torch.no_grad()
-    def plan(self, state: torch.Tensor) -> torch.Tensor:
-        """The action [a] to take at target state [d] (a torch tensor on the models' device)."""
+    def plan(self, state: torch.Tensor, episodes: Sequence[int] | None = None) -> torch.Tensor:
+        """The action [a] to take at target state [d] (a torch tensor on the models' device), or
+        the actions [k, a] at the states [k, d] of the lockstep batch's `episodes` [k]."""
+        single = state.ndim == 1
+        states = state.reshape(-1, state.shape[-1])
+        episodes = range(states.shape[0]) if episodes is None else episodes
         imagination = self.imagination
         imagined: dict[str, torch.Tensor] = {}
 
         def propose(noise: torch.Tensor) -> torch.Tensor:
-            imagined["actions"], _, imagined["scores"] = imagination.closed_loop(state, noise)
+            imagined["actions"], _, imagined["scores"] = imagination.closed_loop(states, noise)
             return imagined["actions"]
 
         def score(actions: torch.Tensor) -> torch.Tensor:
             # the proposal already scored exactly these (clamped) candidates: reuse, don't re-imagine
             if "actions" in imagined and torch.equal(actions, imagined["actions"]):
                 return imagined["scores"]
-            return imagination.score(state, actions)
+            return imagination.score(states, actions)
 
-        return self.planner.plan(lambda: imagination.nominal(state), score, propose)
+        actions = plan_lockstep([self.planners[e] for e in episodes], lambda: imagination.nominal(states), score,
+                                propose)
+        return actions[0] if single else actions
 
-    def __call__(self, observation) -> np.ndarray:
-        state = torch.as_tensor(np.asarray(observation, dtype=np.float32), device=self.device)
-        return self.plan(state).cpu().numpy()
+    def act(self, observations: np.ndarray, episodes: np.ndarray) -> np.ndarray:
+        states = torch.as_tensor(np.asarray(observations, dtype=np.float32), device=self.device)
+        return self.plan(states, [int(e) for e in episodes]).cpu().numpy()
 
 
 def make_planner(name: str, settings: MPCParams, *, action_low: Bound, action_high: Bound, seed: int) -> Planner:

@@ -56,6 +56,7 @@ from cdpc.envs import make_env, pair
 from cdpc.paths import project_root
 from cdpc.results import StageResults, method_metrics
 from cdpc.study import TaskFiles
+from cdpc.rollouts import Stateless
 from cdpc.threads import torch_threads
 
 settings = config.validate_section("baselines", baselines)
@@ -85,7 +86,7 @@ with torch_threads(1):
         bc, _ = clone_top_fraction(target, ranking, fraction, low=low, high=high, iterations=settings.bc_iterations,
                                    batch_size=sac_settings.batch_size, seed=seed * 1000 + 10)
         bc.save(out / f"bc_top_{round(100 * fraction)}.pt")
-        policies[f"bc_top_{round(100 * fraction)}"] = bc.act
+        policies[f"bc_top_{round(100 * fraction)}"] = Stateless(bc.act)
 
 # %% [markdown]
 # ## SAC-Off-RM: a reward model from the preferences, then offline SAC on its rewards

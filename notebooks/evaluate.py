@@ -57,6 +57,7 @@ from cdpc.decoder_training import checkpoint_iterations, checkpoint_path
 from cdpc.models import StateDecoder
 from cdpc.protocol import Protocol
 from cdpc.results import StageResults
+from cdpc.rollouts import Stateless
 from cdpc.threads import torch_threads
 
 protocol = Protocol.from_parameters(task, seed, mpc=mpc, evaluation=evaluation, gamma=gamma,
@@ -76,7 +77,7 @@ policies = {name: protocol.agent(decoder) for name, decoder in decoders.items()}
 for planner in eval_settings.planners:
     if planner != "random_shooting":
         policies[methods.planner_method(planner)] = protocol.agent(decoders["cdpc"], planner)
-policies["bc"] = protocol.bc.act
+policies["bc"] = Stateless(protocol.bc.act)
 policies["expert"] = experts.expert_policy(experts.load_expert(files.target_expert, device="cpu"), deterministic=True)
 policies["random"] = evaluate.RandomPolicy(protocol.action_low, protocol.action_high)
 policies["zero_action"] = evaluate.zero_policy(len(protocol.action_low))

@@ -341,7 +341,7 @@ def test_the_policy_decodes_the_history_and_resets_it(source_expert):
     np.testing.assert_array_equal(policy(observations[0]), actions[0])  # ... and reset forgets it
 
 
-def test_the_evaluation_resets_the_policy_every_episode(source_expert, monkeypatch):
+def test_the_evaluation_resets_the_policy_for_its_episodes(source_expert, monkeypatch):
     from cdpc.experts import evaluate_returns
 
     torch.manual_seed(0)
@@ -352,4 +352,4 @@ def test_the_evaluation_resets_the_policy_every_episode(source_expert, monkeypat
     monkeypatch.setattr(policy, "reset", lambda seed=None: (seeds.append(seed), real_reset(seed)))
     returns = evaluate_returns(policy, "cdpc/Reacher-3joints-v0", episodes=2, seed=10,
                                env_kwargs={"max_episode_steps": 4})
-    assert seeds == [10, 11] and np.isfinite(returns).all()
+    assert seeds == [[10, 11]] and np.isfinite(returns).all()  # both episodes in lockstep, each with its seed

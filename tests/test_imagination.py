@@ -167,11 +167,11 @@ def test_refresh_reads_new_weights():
     close(imagination.closed_loop(state, noise)[2], reference(models, sizes, state, noise)[2])
 
 
-@pytest.mark.parametrize("bad_state", [torch.zeros(12), torch.zeros(1, 13), [0.0] * 13])
+@pytest.mark.parametrize("bad_state", [torch.zeros(12), torch.zeros(1, 1, 13), torch.zeros(0, 13), [0.0] * 13])
 def test_wrong_state_raises(bad_state):
     models, sizes = make_models("reacher3")
     imagination = make_imagination(models, sizes)
-    with pytest.raises(ValueError, match="state must be a tensor of shape \\[13\\]"):
+    with pytest.raises(ValueError, match="state must be a tensor of shape \\[13\\] or \\[E, 13\\]"):
         imagination.closed_loop(bad_state, torch.zeros(4, H, 3))
     with pytest.raises(ValueError, match="state must be"):
         imagination.nominal(bad_state)
@@ -185,6 +185,30 @@ def test_wrong_noise_or_actions_raise(shape):
         imagination.closed_loop(torch.zeros(13), torch.zeros(shape))
     with pytest.raises(ValueError, match="actions must be a tensor of shape"):
         imagination.score(torch.zeros(13), torch.zeros(shape))
+
+
+@pytest.mark.parametrize("m", [1, 7, 50])
+def test_episodes_imagined_together_score_as_alone(m):
+    """E states at once (lockstep evaluation): each episode's candidates, states and scores are
+    those it gets alone, to float tolerance (the batched products may sum in another order)."""
+    models, sizes = make_models("reacher3")
+    imagination = make_imagination(models, sizes)
+    generator = torch.Generator().manual_seed(5)
+    states = torch.randn(4, 13, generator=generator)
+    noise = 0.3 * torch.randn(4, m, H, 3, generator=generator)
+    together = imagination.closed_loop(states, noise)
+    assert [tuple(x.shape) for x in together] == [(4, m, H, 3), (4, m, H + 1, 13), (4, m)]
+    scored = imagination.score(states, together[0])
+    nominal = imagination.nominal(states)
+    assert nominal.shape == (4, H, 3)
+    for e in range(4):
+        for batched, alone in zip(together, imagination.closed_loop(states[e], noise[e])):
+            close(batched[e], alone)
+        close(scored[e], imagination.score(states[e], together[0][e]))
+        close(nominal[e], imagination.nominal(states[e]))
+    close(scored, together[2])  # the closed loop's scores are those of its own (clamped) actions
+    with pytest.raises(ValueError, match=f"noise must be a tensor of shape \\[4, m >= 1, {H}, 3\\]"):
+        imagination.closed_loop(states, noise[:3])
 
 
 def test_constructor_checks():

@@ -60,7 +60,7 @@ from contextlib import nullcontext
 from dataclasses import asdict, dataclass
 from functools import partial
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -82,6 +82,7 @@ from cdpc.io import write_bytes_verified, write_json, write_text
 from cdpc.models.normalizer import Normalizer
 from cdpc.models.state_map import MLPMap
 from cdpc.resume import CHECKPOINTS, checkpoint_file, checkpoint_steps
+from cdpc.rollouts import Stateless
 from cdpc.sb3_resume import load_ppo_checkpoint, read_ppo_checkpoint, sb3_zip_bytes, write_ppo_checkpoint
 from cdpc.threads import torch_threads
 
@@ -297,14 +298,10 @@ class CATPolicy(ActorCriticPolicy):
         return self.get_distribution(obs).distribution.mean
 
 
-def cat_policy(model: PPO) -> Callable[[np.ndarray], np.ndarray]:
+def cat_policy(model: PPO) -> Stateless:
     """Deterministic target policy obs (one or a batch) → action, for `cdpc.evaluate.episode_returns`."""
-
-    def act(obs: np.ndarray) -> np.ndarray:
-        action, _ = model.predict(np.asarray(obs, dtype=np.float32), deterministic=True)
-        return action
-
-    return act
+    return Stateless(lambda observations: model.predict(np.asarray(observations, dtype=np.float32),
+                                                        deterministic=True)[0])
 
 
 def state_encoder_of(model: PPO) -> MLPMap:

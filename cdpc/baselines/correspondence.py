@@ -48,6 +48,7 @@ from tqdm.auto import tqdm
 from cdpc.data import SourceDataset, TargetDataset
 from cdpc.models import EnsembleDynamics, MLPMap, Normalizer, dynamics_normalizers, train_dynamics
 from cdpc.resume import LOG_FILE, checkpoint_file, checkpoint_steps, resume_or_start, write_log, write_state
+from cdpc.rollouts import LockstepPolicy
 
 MAP_NAMES = ("state_map", "source_action_map", "target_action_map")
 
@@ -280,11 +281,11 @@ def _save_maps(out_dir: Path, maps: Maps, step: int) -> None:
 # ---------------------------------------------------------------------- acting through the maps
 
 
-class MappedSourcePolicy:
+class MappedSourcePolicy(LockstepPolicy):
     """π_src acting in the target through the maps: a_tar = H(π_src(G(s_tar))), deterministic.
 
     Callable on one observation [d_tar] or a batch [B, d_tar] (numpy); returns numpy actions.
-    `reset(seed)` is a no-op (the policy is stateless), for evaluation loops that call it.
+    Stateless, so every evaluation episode acts in one batch (`cdpc.rollouts`).
     """
 
     def __init__(self, source_expert, state_map: MLPMap, target_action_map: MLPMap):
@@ -292,8 +293,8 @@ class MappedSourcePolicy:
         self.state_map = state_map.eval()
         self.target_action_map = target_action_map.eval()
 
-    def reset(self, seed: int | None = None) -> None:
-        return None
+    def act(self, observations: np.ndarray, episodes: np.ndarray) -> np.ndarray:
+        return self(observations)
 
     @torch.no_grad()
     def __call__(self, observation) -> np.ndarray:

@@ -59,6 +59,7 @@ from cdpc.experts import policy_actions
 from cdpc.models import MLPMap, Normalizer, StateDecoder
 from cdpc.models.normalizer import as_tensor, check_last_dim
 from cdpc.resume import LOG_FILE, checkpoint_file, checkpoint_steps, resume_or_start, write_log, write_state
+from cdpc.rollouts import LockstepPolicy, as_seeds
 
 FINAL_FILE = "action_encoder.pt"
 LOG_COLUMNS = ("iteration", "loss", "batch_pref_accuracy")
@@ -285,13 +286,13 @@ def _fingerprint(arrays: list[np.ndarray], models: list[torch.nn.Module]) -> str
 # ----------------------------------------------------------------------------- acting in the target
 
 
-class NaivePolicy:
+class NaivePolicy(LockstepPolicy):
     """obs_tar → a_tar = ψ(π_src(φ⁻¹(obs_0..obs_t))): the source expert acting through both maps.
 
     The decoder is an LSTM over the episode, so the policy carries the LSTM's state from step
-    to step (the same decoding as running the decoder over the whole history, in O(1) a step)
-    and `reset(seed)` (called by `cdpc.experts.evaluate_returns` before every episode) starts
-    a fresh history. π_src acts deterministically (the mean action).
+    to step (the same decoding as running the decoder over the whole history, in O(1) a step),
+    one row of it per episode of a lockstep batch (`cdpc.rollouts`); `reset(seeds)` starts every
+    episode with a fresh history. π_src acts deterministically (the mean action).
     """
 
     def __init__(self, source_expert, decoder: StateDecoder, action_encoder: MLPMap):
@@ -307,28 +308,30 @@ class NaivePolicy:
         self.source_expert = source_expert
         self.decoder = decoder.eval()
         self.action_encoder = action_encoder.eval()
-        self._lstm_state: tuple[torch.Tensor, torch.Tensor] | None = None  # the history so far
+        self.reset(0)
 
-    def reset(self, seed: int | None = None) -> None:
-        """Forget the episode's history (the seed is not needed: the policy is deterministic)."""
-        self._lstm_state = None
+    def reset(self, seeds) -> None:
+        """Forget every episode's history (the seeds are not needed: the policy is deterministic)."""
+        shape = (1, len(as_seeds(seeds)), self.decoder.lstm.hidden_size)
+        # the history so far, (h, c) of the LSTM per episode: zeros are nn.LSTM's own initial state
+        self._lstm_state = tuple(torch.zeros(shape, device=self.decoder.device) for _ in range(2))
 
     @torch.no_grad()
-    def decode(self, observation) -> torch.Tensor:
-        """Advance the history by one target observation [d_tar]; its decoded source state [1, d_src].
-
-        StateDecoder.forward, one step at a time (dropout is off in eval mode).
-        """
+    def decode(self, observations, episodes) -> torch.Tensor:
+        """Advance the histories of `episodes` [k] by their target observations [k, d_tar]; the
+        decoded source states [k, d_src]. StateDecoder.forward, one step at a time (no dropout in eval mode)."""
         decoder = self.decoder
-        obs = as_tensor(observation, decoder.device)
-        check_last_dim("observation", obs, decoder.target_dim, ndims=(1,))
-        features, self._lstm_state = decoder.lstm(decoder.target_normalizer.normalize(obs)[None, None],
-                                                  self._lstm_state)
+        obs = as_tensor(observations, decoder.device)
+        check_last_dim("observation", obs, decoder.target_dim, ndims=(2,))
+        rows = torch.as_tensor(np.asarray(episodes), dtype=torch.long, device=decoder.device)
+        history = tuple(x[:, rows] for x in self._lstm_state)
+        features, history = decoder.lstm(decoder.target_normalizer.normalize(obs)[:, None], history)
+        for kept, new in zip(self._lstm_state, history):
+            kept[:, rows] = new
         return decoder.source_normalizer.denormalize(decoder.head(features[:, -1]))
 
     @torch.no_grad()
-    def __call__(self, observation) -> np.ndarray:
-        source_state = self.decode(observation)
-        source_action = policy_actions(self.source_expert, source_state, deterministic=True)
-        target_action = self.action_encoder(source_action.to(self.action_encoder.device))
-        return target_action[0].cpu().numpy()
+    def act(self, observations, episodes) -> np.ndarray:
+        source_states = self.decode(observations, episodes)
+        source_actions = policy_actions(self.source_expert, source_states, deterministic=True)
+        return self.action_encoder(source_actions.to(self.action_encoder.device)).cpu().numpy()

@@ -291,13 +291,13 @@ class PermutedCheck:
 
     def _returns(self, policy, permuted: bool) -> np.ndarray:
         from cdpc.envs import make_env
-        from cdpc.experts import _episode_returns
+        from cdpc.rollouts import sequential_returns
 
         env = make_env(self.source_id)
         if permuted:
             env = PermutedObservation(env, self.obs_permutation, self.action_permutation)
         try:
-            return _episode_returns(policy, env, self.eval_episodes, self.EVALUATION_SEED)
+            return sequential_returns(policy, env, range(self.EVALUATION_SEED, self.EVALUATION_SEED + self.eval_episodes))
         finally:
             env.close()
 
