@@ -121,7 +121,7 @@ class Planner:
 
         nominal may be a function that computes it: a planner that doesn't search around it
         never pays for it. propose: see `RandomShooting`; the open-loop optimisers ignore it.
-        The lockstep search of one episode (`plan_lockstep`).
+        It is `plan_lockstep` with one episode.
         """
         def batch_nominal():
             value = nominal() if callable(nominal) else nominal

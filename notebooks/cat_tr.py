@@ -50,7 +50,7 @@ from cdpc.baselines.cat_tr import cat_policy, checkpoint_iterations, checkpoint_
 from cdpc.models import MLPMap
 from cdpc.results import StageResults, method_metrics
 from cdpc.protocol import Protocol
-from cdpc.threads import torch_threads
+from cdpc.threads import available_cores, torch_threads
 
 settings = config.validate_section("cat_tr", cat_tr)
 protocol = Protocol.from_parameters(task, seed, mpc=mpc, evaluation=evaluation, gamma=gamma,
@@ -76,7 +76,7 @@ print(f"target interactions: {result.interactions}")
 # ## Final returns, G in the planner, and the decoder curve (validation episodes)
 
 # %%
-with torch_threads(1):
+with torch_threads(available_cores()):  # lockstep batches fill every core (cdpc.threads)
     returns = {"cat_tr": protocol.returns(cat_policy(result.model), "CAT-TR"),
                "mpc_cat_tr": protocol.returns(protocol.agent(result.state_encoder), "planner + CAT's G")}
     accuracy = protocol.accuracy(result.state_encoder)

@@ -86,13 +86,20 @@ display(accuracy_summary.round(3))
 #
 # CDPC must beat the BC policy it plans around, the ablation without L_pref, and the same
 # planner with an untrained decoder, each by more than the 95% intervals (CDPC's lower bound
-# above the other's upper bound), with a normalised score of at least 0.9.
+# above the other's upper bound). Two targets say how close it comes to the target expert, on
+# scales that can fail: a score of at least 0.9 with the zero action as 0 (on Reacher, uniform
+# random actions lose ~−60, mostly control cost, so on the random-normalised scale the zero
+# action itself scores 0.85), and at least half of the gap from its BC proposal to the expert
+# closed.
 
 # %%
 by_method = summary.set_index("method")
 checks = {f"cdpc_above_{other}": bool(by_method.loc["cdpc", "low"] > by_method.loc[other, "high"])
           for other in ("bc", "cdpc_no_pref", "untrained_decoder")}
-checks["cdpc_normalized_score_at_least_0.9"] = bool(by_method.loc["cdpc", "normalized_mean"] >= 0.9)
+gap_share = float(evaluate.normalized_score(by_method.loc["cdpc", "mean"], by_method.loc["bc", "mean"],
+                                            by_method.loc["expert", "mean"]))  # 0 at BC, 1 at the expert
+checks["cdpc_zero_normalized_score_at_least_0.9"] = bool(by_method.loc["cdpc", "zero_normalized_mean"] >= 0.9)
+checks["cdpc_closes_half_the_gap_from_bc_to_expert"] = bool(gap_share >= 0.5)
 
 # The same comparisons paired: every method ran the same initial states, so the per-episode
 # difference CDPC − other (bootstrapped the same way) removes the spread between initial states.
@@ -100,7 +107,7 @@ paired = evaluate.interval_estimates({other: matrices["cdpc"] - matrices[other]
                                       for other in ("bc", "cdpc_no_pref", "untrained_decoder")})
 paired_checks = {f"cdpc_paired_above_{row.method}": bool(row.low > 0) for row in paired.itertuples()}
 display(paired.round(3))
-checks, paired_checks
+{**checks, "gap_share_from_bc_to_expert": round(gap_share, 3)}, paired_checks
 
 # %% [markdown]
 # ## Fig. 6: decoder performance (validation return vs decoder training iterations)
@@ -211,6 +218,7 @@ write_json(files.outputs.summary(".json"), {
                             for row in accuracy_summary.itertuples()},
     "target_interactions": {m: v for m, v in interactions.items()},
     "targets": checks,
+    "gap_share_from_bc_to_expert": gap_share,
     "paired_differences": {row.method: {"mean": row.mean, "low": row.low, "high": row.high}
                            for row in paired.itertuples()},
     "paired_targets": paired_checks,

@@ -57,7 +57,7 @@ from cdpc.baselines import cmd, correspondence, dcc
 from cdpc.models import MLPMap
 from cdpc.results import StageResults, method_metrics
 from cdpc.protocol import Protocol
-from cdpc.threads import torch_threads
+from cdpc.threads import available_cores, torch_threads
 
 TRAINERS = {"dcc": dcc.train_dcc, "cmd": cmd.train_cmd}
 if method not in TRAINERS:
@@ -96,7 +96,7 @@ plots.show(fig)
 # ## Final returns, G in the planner, preference accuracy, and the decoder curve
 
 # %%
-with torch_threads(1):
+with torch_threads(available_cores()):  # lockstep batches fill every core (cdpc.threads)
     returns = {method: protocol.returns(correspondence.MappedSourcePolicy(source_expert, result.state_map,
                                                                           result.target_action_map),
                                         f"{method}: pi_src through the maps"),

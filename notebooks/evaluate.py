@@ -58,7 +58,7 @@ from cdpc.models import StateDecoder
 from cdpc.protocol import Protocol
 from cdpc.results import StageResults
 from cdpc.rollouts import Stateless
-from cdpc.threads import torch_threads
+from cdpc.threads import available_cores, torch_threads
 
 protocol = Protocol.from_parameters(task, seed, mpc=mpc, evaluation=evaluation, gamma=gamma,
                                     max_episode_steps=max_episode_steps)
@@ -82,7 +82,7 @@ policies["expert"] = experts.expert_policy(experts.load_expert(files.target_expe
 policies["random"] = evaluate.RandomPolicy(protocol.action_low, protocol.action_high)
 policies["zero_action"] = evaluate.zero_policy(len(protocol.action_low))
 
-with torch_threads(1):
+with torch_threads(available_cores()):  # lockstep batches fill every core (cdpc.threads)
     returns = {name: protocol.returns(policy, name) for name, policy in policies.items()}
 table = pd.DataFrame([{"method": m, "return_mean": r.mean(), "return_std": r.std()} for m, r in returns.items()])
 table["normalized_score"] = evaluate.normalized_score(table["return_mean"], returns["random"].mean(),
@@ -101,7 +101,7 @@ accuracy
 
 # %%
 curves = []
-with torch_threads(1):
+with torch_threads(available_cores()):  # lockstep batches fill every core (cdpc.threads)
     for variant, name in (("cdpc", "cdpc"), ("no_pref", "cdpc_no_pref")):
         folder = files.decoder(seed, variant)
         curves.append(protocol.decoder_curve(

@@ -48,7 +48,7 @@ from cdpc.models import StateDecoder
 from cdpc.paths import project_root
 from cdpc.protocol import Protocol
 from cdpc.study import SweepFiles
-from cdpc.threads import torch_threads
+from cdpc.threads import available_cores, torch_threads
 
 planner_settings = config.sweep_condition(config.validate_section("mpc", mpc), key, value, methods, f"sweeps.{sweep}")
 # the validation episodes alone: Protocol.returns(validation=False) would need `episodes`, which this lacks
@@ -60,7 +60,7 @@ decoder = StateDecoder.load(files.decoder(seed, "cdpc") / "decoder.pt")
 print(f"{task}, seed {seed}: {key} = {value}, {episodes} validation episodes")
 
 # %%
-with torch_threads(1):
+with torch_threads(available_cores()):  # lockstep batches fill every core (cdpc.threads)
     returns = {method: protocol.returns(protocol.agent(decoder, method), f"{method}, {key} = {value}",
                                         validation=True) for method in methods}
 {method: round(float(r.mean()), 3) for method, r in returns.items()}

@@ -122,7 +122,14 @@ def test_dvc_repro_is_incremental(smoke_pipeline, tmp_path):
     assert set(summary["preference_accuracy"]) == {"cdpc", "cdpc_no_pref", "untrained_decoder", "dcc", "cmd", "cat_tr"}
     assert summary["target_interactions"]["cat_tr"] >= 128  # the smoke budget, plus the normaliser's steps
     assert set(summary["targets"]) == {"cdpc_above_bc", "cdpc_above_cdpc_no_pref", "cdpc_above_untrained_decoder",
-                                       "cdpc_normalized_score_at_least_0.9"}
+                                       "cdpc_zero_normalized_score_at_least_0.9",
+                                       "cdpc_closes_half_the_gap_from_bc_to_expert"}
+    methods_ = summary["methods"]
+    share = (methods_["cdpc"]["mean"] - methods_["bc"]["mean"]) / (methods_["expert"]["mean"] - methods_["bc"]["mean"])
+    assert summary["gap_share_from_bc_to_expert"] == pytest.approx(share)
+    assert summary["targets"]["cdpc_closes_half_the_gap_from_bc_to_expert"] == (share >= 0.5)
+    assert summary["targets"]["cdpc_zero_normalized_score_at_least_0.9"] == \
+        (methods_["cdpc"]["zero_normalized_score"] >= 0.9)
     project = smoke_pipeline.copy(tmp_path / "project")  # (what follows changes it)
     second = dvc(project, "repro")
     assert "Running stage" not in second and "up to date" in second
