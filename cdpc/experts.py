@@ -111,7 +111,7 @@ def load_expert(path: str | Path, device: str = "auto") -> SAC:
 
 def expert_policy(
     model: SAC, deterministic: bool, seed: int | None = None
-) -> Callable[[np.ndarray], np.ndarray]:
+) -> rollouts.Stateless | Callable[[np.ndarray], np.ndarray]:
     """The expert as a plain function obs -> action (one obs, or a batch of obs).
 
     deterministic=True gives the mean action (evaluation), as a `cdpc.rollouts.Stateless` policy

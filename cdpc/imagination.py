@@ -57,7 +57,8 @@ class Imagination:
 
     Each also takes E states [E, d] (and [E, m, h, a] sequences) and answers for all E episodes
     in one pass (lockstep evaluation, `cdpc.mpc.plan_lockstep`): the episodes' candidates sit
-    side by side in the ensemble layout, so each gets what it would get alone.
+    side by side in the ensemble layout, so each gets what it would get alone, to float
+    tolerance (batched products may sum in another order).
 
     Score = `decoded_source_return` of the decoded imagined trajectory (Σ_{t<h} γ^t
     r_src(x_t, 0, x_{t+1}); zero source actions: there is no action correspondence).
@@ -170,17 +171,17 @@ class Imagination:
         """[E, m, h, a] -> [h, M, E·rows, a]: episode e's candidate i = row·M + member sits in
         row e·rows + row of `member`, each episode's m padded with zeros to rows·M."""
         episodes, m, members = sequences.shape[0], sequences.shape[1], self.members
-        rows = -(-m // members)
+        rows = _rows(m, members)
         if rows * members != m:
             sequences = torch.cat([sequences, sequences.new_zeros(episodes, rows * members - m, *sequences.shape[2:])],
                                   dim=1)
         return (sequences.view(episodes, rows, members, self.horizon, -1).permute(3, 2, 0, 1, 4)
-                .reshape(self.horizon, members, episodes * rows, -1))
+                .reshape(self.horizon, members, episodes * rows, -1).contiguous())  # what each step's bmm reads
 
     def _from_layout(self, x: torch.Tensor, m: int) -> torch.Tensor:
         """[T, M, E·rows, ·] -> [E, m, T, ·] in candidate order (drops the padding)."""
         steps, members = x.shape[0], x.shape[1]
-        rows = -(-m // members)
+        rows = _rows(m, members)
         episodes = x.shape[2] // rows
         return (x.view(steps, members, episodes, rows, -1).permute(2, 3, 1, 0, 4)
                 .reshape(episodes, rows * members, steps, -1)[:, :m])
@@ -188,7 +189,7 @@ class Imagination:
     def _scores_from_layout(self, scores: torch.Tensor, m: int) -> torch.Tensor:
         """[M, E·rows] -> [E, m]."""
         members = scores.shape[0]
-        rows = -(-m // members)
+        rows = _rows(m, members)
         return scores.view(members, -1, rows).permute(1, 2, 0).reshape(-1, rows * members)[:, :m]
 
     # ------------------------------------------------------------------ the computation
@@ -216,3 +217,8 @@ class Imagination:
         source = self._decode(states.view(steps, members * rows, -1))  # time-major: what the LSTM reads
         returns = decoded_source_return(source.transpose(0, 1), self.source_reward, self.source_action_dim, self.gamma)
         return returns.view(members, rows)
+
+
+def _rows(m: int, members: int) -> int:
+    """Rows of the ensemble layout for m candidates: ceil(m / members), candidate i in row i // members."""
+    return -(-m // members)

@@ -34,7 +34,7 @@ proposal, learned dynamics, decoder and planner together.
 from __future__ import annotations
 
 import copy
-from typing import Callable, Generator, NamedTuple, Sequence
+from typing import Callable, Generator, Literal, NamedTuple, Sequence
 
 import numpy as np
 import torch
@@ -53,7 +53,10 @@ Propose = Callable[[torch.Tensor], torch.Tensor]
 """Candidates built around the planner's noise: noise [m, h, a] -> action sequences [m, h, a]."""
 
 BatchScoreFn = Callable[[torch.Tensor], torch.Tensor]
-"""Scores every episode's sequences at once: [E, N, h, a] -> [E, N]."""
+"""Scores every episode's sequences at once: [E, N, h, a] -> [E, N] (a ScoreFn with a batch of episodes)."""
+
+BatchPropose = Callable[[torch.Tensor], torch.Tensor]
+"""Propose for every episode at once: noise [E, m, h, a] -> candidates [E, m, h, a]."""
 
 Bound = float | Sequence[float] | torch.Tensor
 
@@ -61,7 +64,7 @@ Bound = float | Sequence[float] | torch.Tensor
 class Ask(NamedTuple):
     """What a search asks for: `score` these candidates [N, h, a], or `propose` candidates
     [m, h, a] built from this noise (and receives them back, to clamp and then score)."""
-    what: str
+    what: Literal["score", "propose"]
     tensor: torch.Tensor
 
 
@@ -73,7 +76,9 @@ Search = Generator[Ask, torch.Tensor, torch.Tensor]
 
 
 class Planner:
-    """Common interface: `plan(nominal, score_fn) -> first action [a]` and `reset()`.
+    """Common interface: `plan(nominal, score_fn) -> first action [a]`, `reset(seed)` and
+    `fresh(seed)` (a copy for another episode); `search` and `needs_nominal` are what
+    `plan_lockstep` drives.
 
     Subclasses implement `_optimise(init, nominal) -> Search` (asking for scores of batches of
     candidates, returning the best sequence [h, a]). The base class validates shapes, builds the
@@ -125,7 +130,7 @@ class Planner:
         """
         def batch_nominal():
             value = nominal() if callable(nominal) else nominal
-            return value[None] if isinstance(value, torch.Tensor) else value
+            return self._check_nominal(value)[None] if value is not None else None
 
         def batch_score(candidates):
             return self._checked_scores(score_fn(candidates[0]), candidates.shape[1])[None]
@@ -208,7 +213,7 @@ class Planner:
 
 
 def plan_lockstep(planners: Sequence[Planner], nominal, score: BatchScoreFn,
-                  propose: Callable[[torch.Tensor], torch.Tensor] | None = None) -> torch.Tensor:
+                  propose: BatchPropose | None = None) -> torch.Tensor:
     """The first actions [E, a] of E planners (one per episode, the same settings) planning together.
 
     nominal: the sequences [E, h, a] to search around, or a function computing them (called only
@@ -216,8 +221,10 @@ def plan_lockstep(planners: Sequence[Planner], nominal, score: BatchScoreFn,
     candidates [E, m, h, a] (see `RandomShooting`). Every round of asks of the E searches is
     answered by one call of `score` (or `propose`): the batch the cores can fill.
     """
-    if not planners or any(type(planner) is not type(planners[0]) for planner in planners):
-        raise ValueError("plan_lockstep needs one or more planners of one kind (one per episode)")
+    settings = {(type(p).__name__, p.horizon, p.samples, getattr(p, "iterations", 1)) for p in planners}
+    if len(settings) != 1:
+        raise ValueError("plan_lockstep needs one or more planners of one kind with the same settings (one per "
+                         f"episode), got {sorted(settings)}")
     proposing, count = propose is not None, len(planners)
     nominals = [None] * count
     if planners[0].needs_nominal(proposing):
@@ -291,6 +298,10 @@ class RandomShooting(Planner):
         self.samples, self.noise_std, self.noise_on = int(samples), float(noise_std), noise_on
         self.last_candidates: torch.Tensor | None = None
         self.last_scores: torch.Tensor | None = None
+
+    def reset(self, seed: int | None = None) -> None:
+        super().reset(seed)
+        self.last_candidates = self.last_scores = None  # a `fresh` copy keeps none of another episode's
 
     def needs_nominal(self, proposing: bool) -> bool:
         return not proposing

@@ -9,7 +9,9 @@ A `LockstepPolicy` acts for a batch of episodes at once: `reset(seeds)` starts e
 batch with seeds[i], and `act(observations, episodes)` maps the observations [k, d] of the k
 episodes still running (their indices into seeds) to actions [k, a]. A policy that keeps a random
 stream keeps one per episode, drawn in the episode's own order: an episode's actions do not depend
-on which others run beside it (tests/test_lockstep.py). `Stateless` makes one of a function that
+on which others run beside it, to float tolerance: batched products may sum in another order
+(tests/test_lockstep.py; the paper's planner takes bit-identical actions, README "Speed").
+`Stateless` makes one of a function that
 maps a batch of observations to a batch of actions (BC, a SAC expert's mean action).
 
 Any other policy is a plain callable obs [d] -> action [a], with an optional `reset(seed)`

@@ -5,6 +5,8 @@ end at different steps."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -114,3 +116,61 @@ def test_lockstep_on_cuda_plans_as_on_the_cpu():
         policy.reset(SEEDS)
     states = torch.randn(len(SEEDS), D, generator=torch.Generator().manual_seed(1))
     torch.testing.assert_close(on_cuda.plan(states.cuda()).cpu(), on_cpu.plan(states), rtol=1e-4, atol=1e-5)
+
+
+def test_planners_with_other_settings_cannot_plan_together():
+    small = mpc.make_planner("cem", SETTINGS, action_low=-1.0, action_high=1.0, seed=0)
+    large = mpc.make_planner("cem", dataclasses.replace(SETTINGS, samples=32), action_low=-1.0, action_high=1.0,
+                             seed=0)
+    with pytest.raises(ValueError, match="same settings"):
+        mpc.plan_lockstep([small, large], torch.zeros(2, HORIZON, A), lambda c: -c.square().sum((-2, -1)))
+
+
+def test_a_fresh_planner_keeps_nothing_of_another_episode():
+    planner = mpc.make_planner("random_shooting", SETTINGS, action_low=-torch.ones(A), action_high=torch.ones(A),
+                               seed=0)
+    planner.plan(torch.zeros(HORIZON, A), lambda c: -c.square().sum((-2, -1)))
+    copy = planner.fresh(7)
+    assert copy.last_candidates is None and copy.last_plan is None and copy.seed == 7 and planner.seed == 0
+    assert planner.last_candidates is not None  # the original is untouched
+
+
+@pytest.fixture(scope="module")
+def sac_expert():
+    """An untrained SB3 SAC on Reacher-3joints: only that it acts the same in a batch matters."""
+    from stable_baselines3 import SAC
+
+    from cdpc.envs import make_env
+
+    env = make_env("cdpc/Reacher-3joints-v0")
+    try:
+        return SAC("MlpPolicy", env, seed=0, learning_starts=0, buffer_size=10, device="cpu")
+    finally:
+        env.close()
+
+
+def test_the_stateless_and_mapped_baselines_act_in_lockstep_as_alone(sac_expert):
+    """SB3's predict and the mapped source policy on a batch of episodes, down to one left."""
+    from cdpc.baselines.correspondence import MappedSourcePolicy
+    from cdpc.experts import expert_policy
+    from cdpc.models import MLPMap
+
+    torch.manual_seed(0)
+    mapped = MappedSourcePolicy(sac_expert, MLPMap(D, D, hidden=(8,)),
+                                MLPMap(A, A, hidden=(8,), low=-np.ones(A), high=np.ones(A)))
+    for policy in (expert_policy(sac_expert, deterministic=True), mapped):
+        lockstep = rollouts.episode_returns(policy, ToyEnv, [0, 1, 2, 5])  # 2, 3, 4 and 4 steps
+        alone = [rollouts.sequential_returns(policy, ToyEnv(), [seed])[0] for seed in (0, 1, 2, 5)]
+        np.testing.assert_allclose(lockstep, alone, rtol=1e-5)
+
+
+def test_the_naive_policy_keeps_one_history_per_episode(sac_expert):
+    from cdpc.baselines.naive_cdpc import NaivePolicy
+    from cdpc.models import MLPMap
+
+    torch.manual_seed(0)
+    policy = NaivePolicy(sac_expert, StateDecoder(D, D, hidden=8),
+                         MLPMap(A, A, hidden=(8,), low=-np.ones(A), high=np.ones(A)))
+    lockstep = rollouts.episode_returns(policy, ToyEnv, [0, 1, 2, 5])
+    alone = [rollouts.sequential_returns(policy, ToyEnv(), [seed])[0] for seed in (0, 1, 2, 5)]
+    np.testing.assert_allclose(lockstep, alone, rtol=1e-5)

@@ -312,7 +312,8 @@ class NaivePolicy(LockstepPolicy):
 
     def reset(self, seeds) -> None:
         """Forget every episode's history (the seeds are not needed: the policy is deterministic)."""
-        shape = (1, len(as_seeds(seeds)), self.decoder.lstm.hidden_size)
+        lstm = self.decoder.lstm
+        shape = (lstm.num_layers, len(as_seeds(seeds)), lstm.hidden_size)
         # the history so far, (h, c) of the LSTM per episode: zeros are nn.LSTM's own initial state
         self._lstm_state = tuple(torch.zeros(shape, device=self.decoder.device) for _ in range(2))
 
