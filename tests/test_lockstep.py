@@ -174,3 +174,16 @@ def test_the_naive_policy_keeps_one_history_per_episode(sac_expert):
     lockstep = rollouts.episode_returns(policy, ToyEnv, [0, 1, 2, 5])
     alone = [rollouts.sequential_returns(policy, ToyEnv(), [seed])[0] for seed in (0, 1, 2, 5)]
     np.testing.assert_allclose(lockstep, alone, rtol=1e-5)
+
+
+def test_evaluation_takes_its_share_of_cores_from_omp_num_threads(monkeypatch):
+    """A runner of parallel stages sets OMP_NUM_THREADS; without it, the process's own cores."""
+    import os
+
+    from cdpc.threads import available_cores
+
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")
+    assert available_cores() == 1
+    for unset in ("", "0", "two"):
+        monkeypatch.setenv("OMP_NUM_THREADS", unset)
+        assert available_cores() == len(os.sched_getaffinity(0))
