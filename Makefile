@@ -36,7 +36,7 @@ repro: $(STAMP)
 	$(BIN)/python -m cdpc.config check
 	$(BIN)/dvc repro
 
-## The test suite (smoke profile; both cores, pytest-xdist; 7.4 minutes on a 2-core AMD EPYC, 9 with the set-up).
+## The test suite (smoke profile; both cores, pytest-xdist; 7.4-10.3 minutes on a 2-core AMD EPYC, 9-12.6 with the set-up: the VM's speed varies by day).
 test: $(STAMP)
 	$(BIN)/python -m pytest -n 2 --maxschedchunk 1
 

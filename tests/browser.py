@@ -217,6 +217,13 @@ def menu_command(page, menu: str, label: str) -> None:
     page.get_by_role("menuitem", name=label, exact=True).click()
 
 
+def wait_for_prompts(page, count: int, timeout: float = 60) -> None:
+    """Wait until `count` code cells show a prompt: under load JupyterLab attaches a notebook's
+    cells a while after the first one (a run saw 9 of 18 right after opening)."""
+    page.wait_for_function("([s, n]) => document.querySelectorAll(s).length >= n", arg=[CODE_PROMPTS, count],
+                           timeout=timeout * 1000)
+
+
 def prompts(page) -> list[str]:
     """The code cells' execution prompts ("[ ]:", "[*]:", "[3]:"), scrolled out of view or not."""
     return [text.strip() for text in page.locator(CODE_PROMPTS).all_text_contents()]

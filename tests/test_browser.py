@@ -55,6 +55,7 @@ def test_the_gridworld_notebook_runs_in_jupyterlab(chromium_installed, tmp_path)
 
     with browser.lab_server(project, tmp_path) as lab, browser.chromium(tmp_path) as context:
         page = browser.open_notebook(context, lab, "gridworld.py")  # the default viewer: Jupytext Notebook
+        browser.wait_for_prompts(page, code_cells)
         assert len(browser.prompts(page)) == code_cells
         browser.run_all_cells(page, timeout=600)
 
