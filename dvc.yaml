@@ -12,7 +12,27 @@ stages:
     meta: {default_minutes: 1.5}   # rough wall time, default profile (stage.check_inputs)
     deps:
       - notebooks/gridworld.py
-      - cdpc                 # the whole library: see tests/test_code_deps.py
+      - cdpc/__init__.py
+      - cdpc/config.py
+      - cdpc/envs/__init__.py
+      - cdpc/envs/families.py
+      - cdpc/envs/morphology.py
+      - cdpc/envs/mujoco_envs.py
+      - cdpc/envs/mujoco_pairs.py
+      - cdpc/envs/pairs.py
+      - cdpc/envs/robosuite_envs.py
+      - cdpc/envs/robosuite_pairs.py
+      - cdpc/envs/robosuite_rewards.py
+      - cdpc/envs/source_rewards.py
+      - cdpc/gridworld.py
+      - cdpc/gridworld_explorer.py
+      - cdpc/io.py
+      - cdpc/methods.py
+      - cdpc/paths.py
+      - cdpc/plots.py
+      - cdpc/stage.py
+      - cdpc/study.py
+      - cdpc/threads.py
     params:
       - gridworld
     outs:
@@ -39,7 +59,28 @@ stages:
       meta: {default_minutes: 13}   # rough wall time, default profile (stage.check_inputs)
       deps:
         - notebooks/expert.py
-        - cdpc                 # the whole library: see tests/test_code_deps.py
+        - cdpc/__init__.py
+        - cdpc/config.py
+        - cdpc/envs/__init__.py
+        - cdpc/envs/families.py
+        - cdpc/envs/morphology.py
+        - cdpc/envs/mujoco_envs.py
+        - cdpc/envs/mujoco_pairs.py
+        - cdpc/envs/pairs.py
+        - cdpc/envs/robosuite_envs.py
+        - cdpc/envs/robosuite_pairs.py
+        - cdpc/envs/robosuite_rewards.py
+        - cdpc/envs/source_rewards.py
+        - cdpc/experts.py
+        - cdpc/io.py
+        - cdpc/methods.py
+        - cdpc/paths.py
+        - cdpc/plots.py
+        - cdpc/rollouts.py
+        - cdpc/sb3_resume.py
+        - cdpc/stage.py
+        - cdpc/study.py
+        - cdpc/threads.py
       params:
         - experts.seed
         - experts.eval_every
@@ -73,7 +114,28 @@ stages:
       meta: {default_minutes: 15}   # rough wall time, default profile (stage.check_inputs)
       deps:
         - notebooks/expert.py
-        - cdpc                 # the whole library: see tests/test_code_deps.py
+        - cdpc/__init__.py
+        - cdpc/config.py
+        - cdpc/envs/__init__.py
+        - cdpc/envs/families.py
+        - cdpc/envs/morphology.py
+        - cdpc/envs/mujoco_envs.py
+        - cdpc/envs/mujoco_pairs.py
+        - cdpc/envs/pairs.py
+        - cdpc/envs/robosuite_envs.py
+        - cdpc/envs/robosuite_pairs.py
+        - cdpc/envs/robosuite_rewards.py
+        - cdpc/envs/source_rewards.py
+        - cdpc/experts.py
+        - cdpc/io.py
+        - cdpc/methods.py
+        - cdpc/paths.py
+        - cdpc/plots.py
+        - cdpc/rollouts.py
+        - cdpc/sb3_resume.py
+        - cdpc/stage.py
+        - cdpc/study.py
+        - cdpc/threads.py
       params:
         - experts.seed
         - experts.eval_every
@@ -107,7 +169,29 @@ stages:
       meta: {default_minutes: 1.5}   # rough wall time, default profile (stage.check_inputs)
       deps:
         - notebooks/target_data.py
-        - cdpc                 # the whole library: see tests/test_code_deps.py
+        - cdpc/__init__.py
+        - cdpc/config.py
+        - cdpc/data
+        - cdpc/envs/__init__.py
+        - cdpc/envs/families.py
+        - cdpc/envs/morphology.py
+        - cdpc/envs/mujoco_envs.py
+        - cdpc/envs/mujoco_pairs.py
+        - cdpc/envs/pairs.py
+        - cdpc/envs/robosuite_envs.py
+        - cdpc/envs/robosuite_pairs.py
+        - cdpc/envs/robosuite_rewards.py
+        - cdpc/envs/source_rewards.py
+        - cdpc/experts.py
+        - cdpc/io.py
+        - cdpc/methods.py
+        - cdpc/paths.py
+        - cdpc/plots.py
+        - cdpc/rollouts.py
+        - cdpc/sb3_resume.py
+        - cdpc/stage.py
+        - cdpc/study.py
+        - cdpc/threads.py
         - data/experts/${key}/expert.zip
       params:
         - data.seed
@@ -132,7 +216,29 @@ stages:
       meta: {default_minutes: 1}   # rough wall time, default profile (stage.check_inputs)
       deps:
         - notebooks/source_data.py
-        - cdpc                 # the whole library: see tests/test_code_deps.py
+        - cdpc/__init__.py
+        - cdpc/config.py
+        - cdpc/data
+        - cdpc/envs/__init__.py
+        - cdpc/envs/families.py
+        - cdpc/envs/morphology.py
+        - cdpc/envs/mujoco_envs.py
+        - cdpc/envs/mujoco_pairs.py
+        - cdpc/envs/pairs.py
+        - cdpc/envs/robosuite_envs.py
+        - cdpc/envs/robosuite_pairs.py
+        - cdpc/envs/robosuite_rewards.py
+        - cdpc/envs/source_rewards.py
+        - cdpc/experts.py
+        - cdpc/io.py
+        - cdpc/methods.py
+        - cdpc/paths.py
+        - cdpc/plots.py
+        - cdpc/rollouts.py
+        - cdpc/sb3_resume.py
+        - cdpc/stage.py
+        - cdpc/study.py
+        - cdpc/threads.py
         - data/experts/${key}/expert.zip
       params:
         - data.seed
@@ -155,7 +261,21 @@ stages:
       cmd: python -m cdpc.study inputs ${key}
       meta: {default_minutes: 0.1}   # rough wall time, default profile (stage.check_inputs)
       deps:
-        - cdpc                 # the whole library: see tests/test_code_deps.py
+        - cdpc/__init__.py
+        - cdpc/config.py
+        - cdpc/envs/__init__.py
+        - cdpc/envs/families.py
+        - cdpc/envs/morphology.py
+        - cdpc/envs/mujoco_envs.py
+        - cdpc/envs/mujoco_pairs.py
+        - cdpc/envs/pairs.py
+        - cdpc/envs/robosuite_envs.py
+        - cdpc/envs/robosuite_pairs.py
+        - cdpc/envs/robosuite_rewards.py
+        - cdpc/envs/source_rewards.py
+        - cdpc/io.py
+        - cdpc/paths.py
+        - cdpc/study.py
         - data/experts/${item.source}/expert.zip
         - data/experts/${item.target}/expert.zip
         - data/target/${item.target}
@@ -174,7 +294,27 @@ stages:
     meta: {default_minutes: 2.5}   # rough wall time, default profile (stage.check_inputs)
     deps:
       - notebooks/target_models.py
-      - cdpc                 # the whole library: see tests/test_code_deps.py
+      - cdpc/__init__.py
+      - cdpc/config.py
+      - cdpc/data
+      - cdpc/envs/__init__.py
+      - cdpc/envs/families.py
+      - cdpc/envs/morphology.py
+      - cdpc/envs/mujoco_envs.py
+      - cdpc/envs/mujoco_pairs.py
+      - cdpc/envs/pairs.py
+      - cdpc/envs/robosuite_envs.py
+      - cdpc/envs/robosuite_pairs.py
+      - cdpc/envs/robosuite_rewards.py
+      - cdpc/envs/source_rewards.py
+      - cdpc/io.py
+      - cdpc/methods.py
+      - cdpc/models
+      - cdpc/paths.py
+      - cdpc/plots.py
+      - cdpc/stage.py
+      - cdpc/study.py
+      - cdpc/threads.py
       - data/tasks/${item.task}     # its experts and datasets, and no other task's
     params:
       - target_models
@@ -198,7 +338,26 @@ stages:
     meta: {default_minutes: 1.2}   # rough wall time, default profile (stage.check_inputs)
     deps:
       - notebooks/decoder.py
-      - cdpc                 # the whole library: see tests/test_code_deps.py
+      - cdpc/__init__.py
+      - cdpc/config.py
+      - cdpc/data
+      - cdpc/decoder_training.py
+      - cdpc/envs
+      - cdpc/evaluate.py
+      - cdpc/experts.py
+      - cdpc/io.py
+      - cdpc/losses.py
+      - cdpc/methods.py
+      - cdpc/models
+      - cdpc/paths.py
+      - cdpc/plots.py
+      - cdpc/resume.py
+      - cdpc/returns.py
+      - cdpc/rollouts.py
+      - cdpc/sb3_resume.py
+      - cdpc/stage.py
+      - cdpc/study.py
+      - cdpc/threads.py
       - data/tasks/${item.task}     # its experts and datasets, and no other task's
       - data/cdpc/${item.task}/seed${item.seed}/models
     params:
@@ -221,7 +380,30 @@ stages:
     meta: {default_minutes: 2.2}   # rough wall time, default profile (stage.check_inputs)
     deps:
       - notebooks/evaluate.py
-      - cdpc                 # the whole library: see tests/test_code_deps.py
+      - cdpc/__init__.py
+      - cdpc/config.py
+      - cdpc/data
+      - cdpc/decoder_training.py
+      - cdpc/envs
+      - cdpc/evaluate.py
+      - cdpc/experts.py
+      - cdpc/imagination.py
+      - cdpc/io.py
+      - cdpc/losses.py
+      - cdpc/methods.py
+      - cdpc/models
+      - cdpc/mpc.py
+      - cdpc/paths.py
+      - cdpc/plots.py
+      - cdpc/protocol.py
+      - cdpc/results.py
+      - cdpc/resume.py
+      - cdpc/returns.py
+      - cdpc/rollouts.py
+      - cdpc/sb3_resume.py
+      - cdpc/stage.py
+      - cdpc/study.py
+      - cdpc/threads.py
       - data/tasks/${item.task}     # its experts and datasets, and no other task's
       - data/cdpc/${item.task}/seed${item.seed}/models
       - data/cdpc/${item.task}/seed${item.seed}/decoder_cdpc
@@ -259,7 +441,38 @@ stages:
     meta: {default_minutes: 2.5}   # rough wall time, default profile (stage.check_inputs)
     deps:
       - notebooks/baselines.py
-      - cdpc                 # the whole library: see tests/test_code_deps.py
+      - cdpc/__init__.py
+      - cdpc/baselines/__init__.py
+      - cdpc/baselines/bc_top.py
+      - cdpc/baselines/offline_sac.py
+      - cdpc/baselines/reward_model.py
+      - cdpc/config.py
+      - cdpc/data
+      - cdpc/envs/__init__.py
+      - cdpc/envs/families.py
+      - cdpc/envs/morphology.py
+      - cdpc/envs/mujoco_envs.py
+      - cdpc/envs/mujoco_pairs.py
+      - cdpc/envs/pairs.py
+      - cdpc/envs/robosuite_envs.py
+      - cdpc/envs/robosuite_pairs.py
+      - cdpc/envs/robosuite_rewards.py
+      - cdpc/envs/source_rewards.py
+      - cdpc/evaluate.py
+      - cdpc/experts.py
+      - cdpc/io.py
+      - cdpc/losses.py
+      - cdpc/methods.py
+      - cdpc/models
+      - cdpc/paths.py
+      - cdpc/plots.py
+      - cdpc/results.py
+      - cdpc/returns.py
+      - cdpc/rollouts.py
+      - cdpc/sb3_resume.py
+      - cdpc/stage.py
+      - cdpc/study.py
+      - cdpc/threads.py
       - data/tasks/${item.task}     # its experts and datasets, and no other task's
     params:
       - baselines
@@ -287,7 +500,37 @@ stages:
     meta: {default_minutes: 1.5}   # rough wall time, default profile (stage.check_inputs)
     deps:
       - notebooks/sac_off_tr.py
-      - cdpc                 # the whole library: see tests/test_code_deps.py
+      - cdpc/__init__.py
+      - cdpc/baselines/__init__.py
+      - cdpc/baselines/offline_sac.py
+      - cdpc/baselines/reward_model.py
+      - cdpc/baselines/sac_off_tr.py
+      - cdpc/config.py
+      - cdpc/data
+      - cdpc/envs/__init__.py
+      - cdpc/envs/families.py
+      - cdpc/envs/morphology.py
+      - cdpc/envs/mujoco_envs.py
+      - cdpc/envs/mujoco_pairs.py
+      - cdpc/envs/pairs.py
+      - cdpc/envs/robosuite_envs.py
+      - cdpc/envs/robosuite_pairs.py
+      - cdpc/envs/robosuite_rewards.py
+      - cdpc/envs/source_rewards.py
+      - cdpc/evaluate.py
+      - cdpc/experts.py
+      - cdpc/io.py
+      - cdpc/losses.py
+      - cdpc/methods.py
+      - cdpc/models
+      - cdpc/paths.py
+      - cdpc/results.py
+      - cdpc/returns.py
+      - cdpc/rollouts.py
+      - cdpc/sb3_resume.py
+      - cdpc/stage.py
+      - cdpc/study.py
+      - cdpc/threads.py
       - data/tasks/${item.task}     # its experts and datasets, and no other task's
     params:
       - baselines.sac_gradient_steps
@@ -315,7 +558,44 @@ stages:
     meta: {default_minutes: 4.5}   # rough wall time, default profile (stage.check_inputs)
     deps: &correspondence_deps
       - notebooks/correspondence.py
-      - cdpc                 # the whole library: see tests/test_code_deps.py
+      - cdpc/__init__.py
+      - cdpc/baselines/__init__.py
+      - cdpc/baselines/cmd.py
+      - cdpc/baselines/correspondence.py
+      - cdpc/baselines/dcc.py
+      - cdpc/baselines/offline_sac.py
+      - cdpc/baselines/reward_model.py
+      - cdpc/config.py
+      - cdpc/data
+      - cdpc/envs/__init__.py
+      - cdpc/envs/families.py
+      - cdpc/envs/morphology.py
+      - cdpc/envs/mujoco_envs.py
+      - cdpc/envs/mujoco_pairs.py
+      - cdpc/envs/pairs.py
+      - cdpc/envs/robosuite_envs.py
+      - cdpc/envs/robosuite_pairs.py
+      - cdpc/envs/robosuite_rewards.py
+      - cdpc/envs/source_rewards.py
+      - cdpc/evaluate.py
+      - cdpc/experts.py
+      - cdpc/imagination.py
+      - cdpc/io.py
+      - cdpc/losses.py
+      - cdpc/methods.py
+      - cdpc/models
+      - cdpc/mpc.py
+      - cdpc/paths.py
+      - cdpc/plots.py
+      - cdpc/protocol.py
+      - cdpc/results.py
+      - cdpc/resume.py
+      - cdpc/returns.py
+      - cdpc/rollouts.py
+      - cdpc/sb3_resume.py
+      - cdpc/stage.py
+      - cdpc/study.py
+      - cdpc/threads.py
       - data/tasks/${item.task}     # its experts and datasets, and no other task's
       - data/cdpc/${item.task}/seed${item.seed}/models
     params:
@@ -386,7 +666,39 @@ stages:
     meta: {default_minutes: 3.5}   # rough wall time, default profile (stage.check_inputs)
     deps:
       - notebooks/dcc_check.py
-      - cdpc                 # the whole library: see tests/test_code_deps.py
+      - cdpc/__init__.py
+      - cdpc/baselines/__init__.py
+      - cdpc/baselines/cmd.py
+      - cdpc/baselines/correspondence.py
+      - cdpc/baselines/dcc.py
+      - cdpc/baselines/offline_sac.py
+      - cdpc/baselines/permuted.py
+      - cdpc/baselines/reward_model.py
+      - cdpc/config.py
+      - cdpc/data
+      - cdpc/envs/__init__.py
+      - cdpc/envs/families.py
+      - cdpc/envs/morphology.py
+      - cdpc/envs/mujoco_envs.py
+      - cdpc/envs/mujoco_pairs.py
+      - cdpc/envs/pairs.py
+      - cdpc/envs/robosuite_envs.py
+      - cdpc/envs/robosuite_pairs.py
+      - cdpc/envs/robosuite_rewards.py
+      - cdpc/envs/source_rewards.py
+      - cdpc/experts.py
+      - cdpc/io.py
+      - cdpc/losses.py
+      - cdpc/methods.py
+      - cdpc/models
+      - cdpc/paths.py
+      - cdpc/plots.py
+      - cdpc/resume.py
+      - cdpc/rollouts.py
+      - cdpc/sb3_resume.py
+      - cdpc/stage.py
+      - cdpc/study.py
+      - cdpc/threads.py
       - data/experts/Reacher-obsreward-v0
     params:
       - dcc_check
@@ -413,7 +725,42 @@ stages:
     meta: {default_minutes: 4.4}   # rough wall time, default profile (stage.check_inputs)
     deps:
       - notebooks/cat_tr.py
-      - cdpc                 # the whole library: see tests/test_code_deps.py
+      - cdpc/__init__.py
+      - cdpc/baselines/__init__.py
+      - cdpc/baselines/cat_tr.py
+      - cdpc/baselines/offline_sac.py
+      - cdpc/baselines/reward_model.py
+      - cdpc/config.py
+      - cdpc/data
+      - cdpc/envs/__init__.py
+      - cdpc/envs/families.py
+      - cdpc/envs/morphology.py
+      - cdpc/envs/mujoco_envs.py
+      - cdpc/envs/mujoco_pairs.py
+      - cdpc/envs/pairs.py
+      - cdpc/envs/robosuite_envs.py
+      - cdpc/envs/robosuite_pairs.py
+      - cdpc/envs/robosuite_rewards.py
+      - cdpc/envs/source_rewards.py
+      - cdpc/evaluate.py
+      - cdpc/experts.py
+      - cdpc/imagination.py
+      - cdpc/io.py
+      - cdpc/losses.py
+      - cdpc/methods.py
+      - cdpc/models
+      - cdpc/mpc.py
+      - cdpc/paths.py
+      - cdpc/plots.py
+      - cdpc/protocol.py
+      - cdpc/results.py
+      - cdpc/resume.py
+      - cdpc/returns.py
+      - cdpc/rollouts.py
+      - cdpc/sb3_resume.py
+      - cdpc/stage.py
+      - cdpc/study.py
+      - cdpc/threads.py
       - data/tasks/${item.task}     # its experts and datasets, and no other task's
       - data/cdpc/${item.task}/seed${item.seed}/models
     params:
@@ -452,7 +799,39 @@ stages:
     meta: {default_minutes: 2}   # rough wall time, default profile (stage.check_inputs)
     deps:
       - notebooks/naive_cdpc.py
-      - cdpc                 # the whole library: see tests/test_code_deps.py
+      - cdpc/__init__.py
+      - cdpc/baselines/__init__.py
+      - cdpc/baselines/naive_cdpc.py
+      - cdpc/baselines/offline_sac.py
+      - cdpc/baselines/reward_model.py
+      - cdpc/config.py
+      - cdpc/data
+      - cdpc/envs/__init__.py
+      - cdpc/envs/families.py
+      - cdpc/envs/morphology.py
+      - cdpc/envs/mujoco_envs.py
+      - cdpc/envs/mujoco_pairs.py
+      - cdpc/envs/pairs.py
+      - cdpc/envs/robosuite_envs.py
+      - cdpc/envs/robosuite_pairs.py
+      - cdpc/envs/robosuite_rewards.py
+      - cdpc/envs/source_rewards.py
+      - cdpc/evaluate.py
+      - cdpc/experts.py
+      - cdpc/io.py
+      - cdpc/losses.py
+      - cdpc/methods.py
+      - cdpc/models
+      - cdpc/paths.py
+      - cdpc/plots.py
+      - cdpc/results.py
+      - cdpc/resume.py
+      - cdpc/returns.py
+      - cdpc/rollouts.py
+      - cdpc/sb3_resume.py
+      - cdpc/stage.py
+      - cdpc/study.py
+      - cdpc/threads.py
       - data/tasks/${item.task}     # its experts and datasets, and no other task's
       - data/cdpc/${item.task}/seed${item.seed}/decoder_cdpc
       - data/cdpc/${item.task}/seed${item.seed}/baselines
@@ -489,7 +868,32 @@ stages:
       meta: {default_minutes: 0.5}   # rough wall time, default profile (stage.check_inputs)
       deps:
         - notebooks/cdpc_figures.py
-        - cdpc                 # the whole library: see tests/test_code_deps.py
+        - cdpc/__init__.py
+        - cdpc/config.py
+        - cdpc/data
+        - cdpc/envs/__init__.py
+        - cdpc/envs/families.py
+        - cdpc/envs/morphology.py
+        - cdpc/envs/mujoco_envs.py
+        - cdpc/envs/mujoco_pairs.py
+        - cdpc/envs/pairs.py
+        - cdpc/envs/robosuite_envs.py
+        - cdpc/envs/robosuite_pairs.py
+        - cdpc/envs/robosuite_rewards.py
+        - cdpc/envs/source_rewards.py
+        - cdpc/evaluate.py
+        - cdpc/experts.py
+        - cdpc/io.py
+        - cdpc/methods.py
+        - cdpc/paths.py
+        - cdpc/plots.py
+        - cdpc/results.py
+        - cdpc/returns.py
+        - cdpc/rollouts.py
+        - cdpc/sb3_resume.py
+        - cdpc/stage.py
+        - cdpc/study.py
+        - cdpc/threads.py
         - metrics/cdpc/${key}
       params:
         - study.seeds
@@ -521,7 +925,33 @@ stages:
     meta: {default_minutes: 0.3}   # rough wall time, default profile (stage.check_inputs)
     deps: &sweep_deps
       - notebooks/sweep_planner.py
-      - cdpc                 # the whole library: see tests/test_code_deps.py
+      - cdpc/__init__.py
+      - cdpc/config.py
+      - cdpc/data
+      - cdpc/envs/__init__.py
+      - cdpc/envs/families.py
+      - cdpc/envs/morphology.py
+      - cdpc/envs/mujoco_envs.py
+      - cdpc/envs/mujoco_pairs.py
+      - cdpc/envs/pairs.py
+      - cdpc/envs/robosuite_envs.py
+      - cdpc/envs/robosuite_pairs.py
+      - cdpc/envs/robosuite_rewards.py
+      - cdpc/envs/source_rewards.py
+      - cdpc/evaluate.py
+      - cdpc/experts.py
+      - cdpc/imagination.py
+      - cdpc/io.py
+      - cdpc/models
+      - cdpc/mpc.py
+      - cdpc/paths.py
+      - cdpc/protocol.py
+      - cdpc/returns.py
+      - cdpc/rollouts.py
+      - cdpc/sb3_resume.py
+      - cdpc/stage.py
+      - cdpc/study.py
+      - cdpc/threads.py
       - data/tasks/${item.task}   # Protocol reads D_tar's episodes and labels
       - data/cdpc/${item.task}/seed${item.seed}/models
       - data/cdpc/${item.task}/seed${item.seed}/decoder_cdpc
@@ -570,7 +1000,24 @@ stages:
       meta: {default_minutes: 0.2}   # rough wall time, default profile (stage.check_inputs)
       deps:
         - notebooks/sweep_figures.py
-        - cdpc                 # the whole library: see tests/test_code_deps.py
+        - cdpc/__init__.py
+        - cdpc/config.py
+        - cdpc/envs/__init__.py
+        - cdpc/envs/families.py
+        - cdpc/envs/morphology.py
+        - cdpc/envs/mujoco_envs.py
+        - cdpc/envs/mujoco_pairs.py
+        - cdpc/envs/pairs.py
+        - cdpc/envs/robosuite_envs.py
+        - cdpc/envs/robosuite_pairs.py
+        - cdpc/envs/robosuite_rewards.py
+        - cdpc/envs/source_rewards.py
+        - cdpc/io.py
+        - cdpc/methods.py
+        - cdpc/paths.py
+        - cdpc/plots.py
+        - cdpc/stage.py
+        - cdpc/study.py
         - metrics/sweeps/${key}
       params:
         - sweeps.${key}
@@ -597,7 +1044,25 @@ stages:
     meta: {default_minutes: 0.3}   # rough wall time, default profile (stage.check_inputs)
     deps:
       - notebooks/claims.py
-      - cdpc                 # the whole library: see tests/test_code_deps.py
+      - cdpc/__init__.py
+      - cdpc/config.py
+      - cdpc/envs/__init__.py
+      - cdpc/envs/families.py
+      - cdpc/envs/morphology.py
+      - cdpc/envs/mujoco_envs.py
+      - cdpc/envs/mujoco_pairs.py
+      - cdpc/envs/pairs.py
+      - cdpc/envs/robosuite_envs.py
+      - cdpc/envs/robosuite_pairs.py
+      - cdpc/envs/robosuite_rewards.py
+      - cdpc/envs/source_rewards.py
+      - cdpc/io.py
+      - cdpc/methods.py
+      - cdpc/paths.py
+      - cdpc/plots.py
+      - cdpc/results.py
+      - cdpc/stage.py
+      - cdpc/study.py
       - metrics/cdpc         # every method's per-seed returns and accuracies, of every task
       - metrics/gridworld.json
       - metrics/gridworld_runs.csv
@@ -623,7 +1088,24 @@ stages:
     meta: {default_minutes: 1}   # rough wall time, default profile (stage.check_inputs)
     deps:
       - notebooks/morphologies.py
-      - cdpc                 # the whole library: see tests/test_code_deps.py
+      - cdpc/__init__.py
+      - cdpc/config.py
+      - cdpc/envs/__init__.py
+      - cdpc/envs/families.py
+      - cdpc/envs/morphology.py
+      - cdpc/envs/mujoco_envs.py
+      - cdpc/envs/mujoco_pairs.py
+      - cdpc/envs/pairs.py
+      - cdpc/envs/robosuite_envs.py
+      - cdpc/envs/robosuite_pairs.py
+      - cdpc/envs/robosuite_rewards.py
+      - cdpc/envs/source_rewards.py
+      - cdpc/io.py
+      - cdpc/methods.py
+      - cdpc/paths.py
+      - cdpc/plots.py
+      - cdpc/stage.py
+      - cdpc/study.py
     outs:
       - data/notebooks/morphologies.ipynb:
           persist: true
