@@ -162,9 +162,16 @@ naive_cdpc:                # App. B / Fig. 12 (stage naive_cdpc@TASK-SEED): pi_s
   equal_threshold: 0.0
 
 evaluation:           # true target return on fresh initial states (never the data's)
-  episodes: 20
+  episodes: 50                # fresh initial states, the same for every method and seed
   validation_episodes: 5
   planners: [random_shooting, cem, mppi]
+
+model_noise:          # App. F.1 / Table 3 (stages model_noise@TASK-SEED-ALPHA): CDPC planning through a dynamics
+                      # model whose every imagined state gets Gaussian noise of std alpha x that dimension's D_tar range
+  alphas: [0.0, 0.01, 0.05, 0.1, 0.2]
+  planner: random_shooting
+  tasks: [reacher-3joints]
+  seeds: [0, 1, 2, 3, 4]
 
 sweeps:               # one planner key varied on VALIDATION episodes (stages sweep_<name>@TASK-SEED-VALUE,
                       # sweep_figures@<name>); the rest of the planner is mpc's. Each value is one stage item.

@@ -113,6 +113,11 @@ def shares() -> Rule:
                 and len({round(100 * x) for x in v}) == len(v))
 
 
+def noise_scales() -> Rule:
+    return Rule((list,), "a non-empty list of distinct numbers in [0, 1]",
+                lambda v: bool(v) and all(_is_number(x) and 0 <= x <= 1 for x in v) and len(set(v)) == len(v))
+
+
 def one_of(*choices: str) -> Rule:
     return Rule((str,), f"one of {', '.join(choices)}", lambda v: v in choices)
 
@@ -445,6 +450,17 @@ class SweepParams:
     episodes: int = param(integer(1), "validation episodes per seed and value (never the evaluation's)")
 
 
+@dataclass(frozen=True)
+class ModelNoiseParams:
+    """App. F.1 / Table 3: CDPC planning through a noisy dynamics model (stage model_noise@TASK-SEED-ALPHA)."""
+
+    alphas: list = param(noise_scales(), "alpha: the noise std on every imagined state, as a share of each target "
+                                         "dimension's range in D_tar; each value is one stage item")
+    planner: str = param(one_of(*PLANNERS), "the planner CDPC runs with (its settings: mpc)")
+    tasks: list = param(names_from(PAIR_NAMES), "tasks it runs on, of study.tasks (it plans with their models)")
+    seeds: list = param(random_seeds(), "learning seeds whose models and CDPC decoder it plans with, of study.seeds")
+
+
 def section_summary(section) -> str:
     """The first line of a section's description: a dataclass's docstring, a NamedEntries' doc."""
     return (section.doc if isinstance(section, NamedEntries) else section.__doc__).splitlines()[0]
@@ -484,6 +500,7 @@ class Params:
     dcc_check: DCCCheckParams
     cat_tr: CATParams
     naive_cdpc: NaiveParams
+    model_noise: ModelNoiseParams
     sweeps: dict  # name -> SweepParams
 
 
@@ -503,6 +520,7 @@ SECTIONS: dict[str, type | NamedEntries] = {
     "dcc_check": DCCCheckParams,
     "cat_tr": CATParams,
     "naive_cdpc": NaiveParams,
+    "model_noise": ModelNoiseParams,
     "sweeps": SWEEPS,
 }
 
@@ -700,16 +718,23 @@ def sweep_condition(planner: MPCParams, key: str, value: Any, methods: list, whe
     return condition
 
 
+def _check_trained(section, where: str, params: Params, source: str) -> None:
+    """A section that plans with the study's models names only tasks and seeds the study trains."""
+    for axis in ("tasks", "seeds"):
+        given, trained = getattr(section, axis), getattr(params.study, axis)
+        outside = [x for x in given if x not in trained]
+        if outside:
+            raise ParamsError(f"{source}: {where}.{axis} = {given!r} is not allowed: {outside} not in "
+                              f"study.{axis} = {trained!r} (it plans with the models the study trains)")
+
+
 def _check_sweeps(params: Params, source: str) -> None:
-    """Each sweep: tasks and seeds the study trains, and conditions `sweep_condition` accepts."""
+    """Each sweep, and the model-noise runs: tasks and seeds the study trains; a sweep's conditions
+    `sweep_condition` accepts."""
+    _check_trained(params.model_noise, "model_noise", params, source)
     for name, sweep in sweeps(params).items():
         where = f"sweeps.{name}"
-        for axis in ("tasks", "seeds"):
-            given, trained = getattr(sweep, axis), getattr(params.study, axis)
-            outside = [x for x in given if x not in trained]
-            if outside:
-                raise ParamsError(f"{source}: {where}.{axis} = {given!r} is not allowed: {outside} not in "
-                                  f"study.{axis} = {trained!r} (a sweep plans with the models the study trains)")
+        _check_trained(sweep, where, params, source)
         for value in sweep.values:
             sweep_condition(params.mpc, sweep.key, value, sweep.methods, where, source)
 

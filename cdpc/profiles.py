@@ -9,7 +9,8 @@ validated first; then every value it changes goes to `dvc exp run` as a `-S key=
 so DVC records the experiment (`dvc exp show`) and params.yaml holds the profile's
 values afterwards (`git checkout params.yaml` returns to the default profile).
 --tasks / --seeds run the profile for those tasks (and only their envs' experts) and seeds:
-the paper profile one task at a time, on the hardware at hand. The sweeps are cut to them too.
+the paper profile one task at a time, on the hardware at hand. The sweeps and model_noise are
+cut to them too.
 """
 
 from __future__ import annotations
@@ -83,10 +84,10 @@ def restrict(raw: dict, tasks: list[str] | None = None, seeds: list[int] | None 
                 experts[steps] = {env: n for env, n in experts[steps].items() if env in needed}
     if seeds:
         study["seeds"] = list(seeds)
-    # A sweep plans with the models the study trains: it keeps the tasks and seeds of the cut
-    # it names, and one that names none of them runs on the cut's first.
+    # A sweep (and the model-noise runs) plans with the models the study trains: it keeps the
+    # tasks and seeds of the cut it names, and one that names none of them runs on the cut's first.
     sweeps = out.get("sweeps") if isinstance(out.get("sweeps"), dict) else {}
-    for sweep in sweeps.values():
+    for sweep in [*sweeps.values(), out.get("model_noise")]:
         for axis, kept in (("tasks", tasks and list(study["tasks"])), ("seeds", seeds and study["seeds"])):
             if kept and isinstance(sweep, dict) and isinstance(sweep.get(axis), list):
                 sweep[axis] = [x for x in sweep[axis] if x in kept] or kept[:1]

@@ -73,6 +73,9 @@ dcc_check:
   cmd_steps: 8
   repair_steps: 4
   eval_episodes: 1
+model_noise:          # two conditions: no noise (the evaluation's CDPC) and some
+  alphas: [0.0, 0.1]
+  seeds: [0]
 sweeps:               # two conditions of one sweep (distinct files), one of the other
   planner_noise:
     values: [0.0, 0.1]

@@ -187,6 +187,7 @@ def test_a_profile_for_some_tasks_and_seeds_trains_only_their_experts():
     assert cut["experts"]["source_steps"] == {"Reacher-obsreward-v0": 200000, "HalfCheetah-obsreward-v0": 1000000}
     assert cut["experts"]["target_steps"] == {"Reacher-3joints-v0": 200000, "HalfCheetah-3legs-v0": 1000000}
     assert paper["study"]["seeds"] == [0, 1, 2, 3, 4]  # the profile itself is left as it was
+    assert cut["model_noise"]["seeds"] == [0, 1]  # it plans with the models the cut trains
     config.parse(cut)
     command = profiles.dvc_command(ROOT, "paper", tasks=["reacher-3joints"], seeds=[0])
     overrides = [command[i + 1] for i, arg in enumerate(command) if arg == "-S"]
@@ -275,8 +276,8 @@ def test_cdpc_stage_items_are_tasks_seeds_and_variants():
 
 def test_robosuite_tasks_need_the_learned_dcc_form(raw):
     raw["study"]["tasks"] = task_envs(["panda-iiwa-lift"])
-    for sweep in raw["sweeps"].values():  # a sweep's tasks are the study's
-        sweep["tasks"] = ["panda-iiwa-lift"]
+    for section in [*raw["sweeps"].values(), raw["model_noise"]]:  # their tasks are the study's
+        section["tasks"] = ["panda-iiwa-lift"]
     raw["experts"]["source_steps"]["Panda-Lift-v0"] = 10
     raw["experts"]["target_steps"]["IIWA-Lift-v0"] = 10
     message = _error(raw)

@@ -110,6 +110,20 @@ def test_same_seed_same_observations(envs, name):
     assert not np.allclose(first[0], other[0]), "a different seed should place the objects elsewhere"
 
 
+def test_same_seed_same_observations_whatever_ran_before():
+    """robosuite draws Lift's cube size from numpy's global stream when it builds the model."""
+    observations = []
+    for global_seed in (1, 2):
+        np.random.seed(global_seed)  # what earlier code in the process left behind
+        env = robosuite_envs.RobosuiteEnv("Lift", "Panda")
+        observations.append(env.reset(seed=0)[0])
+        env.close()
+    np.testing.assert_array_equal(*observations)
+    state = np.random.get_state()
+    robosuite_envs.RobosuiteEnv("Lift", "Panda").close()
+    assert np.array_equal(np.random.get_state()[1], state[1]), "building an env must give the global stream back"
+
+
 def test_horizon_is_truncation_not_termination():
     env = robosuite_pairs.make("cdpc/Panda-Door-v0", horizon=3)
     try:

@@ -136,8 +136,8 @@ def test_the_largest_seed_passes(raw):
     for path in SEED_KEYS:
         _plant(raw, path, 2**32 - 1)
     raw["study"]["seeds"] = [0, 2**32 - 1]
-    for sweep in raw["sweeps"].values():  # a sweep's seeds are the study's
-        sweep["seeds"] = [0, 2**32 - 1]
+    for section in [*raw["sweeps"].values(), raw["model_noise"]]:  # their seeds are the study's
+        section["seeds"] = [0, 2**32 - 1]
     config.parse(raw)
     raw["study"]["seeds"] = [0, 2**32]
     assert f"study.seeds = [0, {2**32}]" in _error(raw)

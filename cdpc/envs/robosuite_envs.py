@@ -11,7 +11,10 @@ Why a thin env of our own instead of robosuite's `GymWrapper`:
   exactly as robosuite's `reward()` sees them.
 - Seeding: robosuite draws object placements and joint noise from numpy's *global* random
   state, so `reset(seed=...)` seeds that global state from the env's own generator right
-  before every robosuite reset. Same seed -> same observation sequence.
+  before every robosuite reset. Same seed -> same observation sequence. It also draws the
+  objects' sizes (Lift's cube) from that state once, when it builds the model: the env builds
+  it under a fixed global seed (`MODEL_SEED`) and then gives the caller's state back, so every
+  env of a task has the same objects, whatever ran before it in the process.
 
 The observation is, in this order: the task's object keys, the reward-state keys, the robot's
 proprioceptive keys (the same entries robosuite puts in `object-state` and
@@ -25,6 +28,7 @@ robosuite is imported lazily: importing this module is cheap.
 from __future__ import annotations
 
 import atexit
+import contextlib
 import logging
 import weakref
 from dataclasses import dataclass
@@ -232,6 +236,20 @@ def controller_config(controller: str = "OSC_POSE") -> dict:
     return {"type": "BASIC", "body_parts": {"right": arm}}
 
 
+MODEL_SEED = 0  # numpy's global seed while robosuite builds a task's model
+
+
+@contextlib.contextmanager
+def numpy_global_seed(seed: int):
+    """Run the block on numpy's global stream seeded with `seed`; the caller's state comes back after."""
+    saved = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        yield
+    finally:
+        np.random.set_state(saved)
+
+
 def make_raw_env(
     task: str,
     robot: str,
@@ -301,7 +319,9 @@ class RobosuiteEnv(gym.Env):
         self.task, self.robot, self.controller, self.horizon = task, robot, controller, horizon
         self.task_spec = task_spec(task)
         self.layout = obs_layout(task, robot)
-        self.raw = make_raw_env(task, robot, controller, horizon)
+        with numpy_global_seed(MODEL_SEED):  # the objects' sizes: the same in every env and process
+            self.raw = make_raw_env(task, robot, controller, horizon)
+            first = self.raw.reset()
         self.render_mode, self.camera, self.render_size = render_mode, camera, render_size
         self._renderer = None
 
@@ -309,7 +329,7 @@ class RobosuiteEnv(gym.Env):
         self.action_space = gym.spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
         d = obs_dim(task, robot)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(d,), dtype=np.float64)
-        self._check_layout(self.raw.reset())
+        self._check_layout(first)
 
     def _check_layout(self, obs_dict: dict) -> None:
         """Fail loudly if robosuite's observation no longer matches `TASKS` / `proprio_keys`."""
