@@ -25,7 +25,9 @@ import argparse
 import contextlib
 import dataclasses
 import datetime
+import itertools
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -225,11 +227,13 @@ def _declared_value(params: config.Params, key: str):
 def pipeline_stage(root: Path, name: str) -> Stage | None:
     """A stage that dvc.yaml declares and STAGES does not (docs/extending.md): None if there is none.
 
-    Its notebook is notebooks/<name>.py; its items come from its `matrix` over study.tasks and
-    study.seeds ("task/seed"), its `foreach` over study.tasks (a task), or neither (it runs
-    once); its notebook receives the item's task (and seed) and every params key its dvc.yaml
-    entry lists, a section under its own name, `section.key` under `key`. So a new stage's
-    deps and parameters are written once, in dvc.yaml.
+    Its notebook is notebooks/<name>.py. It runs once, per task (`foreach: ${study.tasks}`), or
+    once per item of a `matrix` whose every axis is a params list or mapping (`seed:
+    ${study.seeds}`, `alpha: ${model_noise.alphas}`; a mapping gives its keys, as DVC does). Its
+    notebook receives each axis's value under the axis's name (the task under `task` for a
+    foreach), and every params key its dvc.yaml entry lists, a section under its own name,
+    `section.key` under `key`. So a new stage's deps, parameters and items are written once, in
+    dvc.yaml.
     """
     path = root / "dvc.yaml"
     entry = (yaml.safe_load(path.read_text()) or {}).get("stages", {}).get(name) if path.is_file() else None
@@ -239,16 +243,41 @@ def pipeline_stage(root: Path, name: str) -> Stage | None:
     notebook = f"notebooks/{name}.py"
     keys = [key for key in body.get("params", []) if isinstance(key, str)]
     matrix, foreach = entry.get("matrix"), entry.get("foreach")
-    if matrix is not None and set(matrix) != {"task", "seed"} or foreach not in (None, "${study.tasks}"):
-        raise StageError(f"stage {name!r} in dvc.yaml: a notebook stage without an entry in cdpc.stage.STAGES "
-                         "runs once, per task (foreach: ${study.tasks}) or per task and seed (matrix: task, seed)")
+    if foreach is not None:
+        matrix = {"task": foreach}
+        if foreach != "${study.tasks}":
+            raise StageError(f"stage {name!r} in dvc.yaml: a notebook stage without an entry in cdpc.stage.STAGES "
+                             "runs once, per task (foreach: ${study.tasks}) or per item of a matrix over params")
+    axes = _matrix_axes(name, matrix or {})
+
+    def items(params: config.Params) -> list[str]:
+        return ["/".join(map(condition_name, combo))
+                for combo in itertools.product(*(_axis_values(params, key) for _, key in axes))]
 
     def parameters(params: config.Params, item: str | None) -> dict:
-        run_item = _split_run(item) if matrix is not None else ({"task": item} if foreach is not None else {})
+        parts = [] if item is None else item.split("/")
+        run_item = {axis: next(v for v in _axis_values(params, key) if condition_name(v) == part)
+                    for (axis, key), part in zip(axes, parts)}  # the runner has checked the item is one of items()
         return {**run_item, **{key.split(".")[-1]: _declared_value(params, key) for key in keys}}
 
-    items = _runs if matrix is not None else (lambda params: list(params.study.tasks)) if foreach is not None else None
-    return Stage(notebook, parameters, items=items)
+    return Stage(notebook, parameters, items=items if axes else None)
+
+
+def _matrix_axes(name: str, matrix: dict) -> list[tuple[str, str]]:
+    """(axis, params key) of each axis of a dvc.yaml matrix, each written `${section.key}`."""
+    axes = []
+    for axis, spec in matrix.items():
+        key = re.fullmatch(r"\$\{([\w.]+)\}", str(spec))
+        if key is None:
+            raise StageError(f"stage {name!r} in dvc.yaml: matrix axis {axis!r} = {spec!r}: a notebook stage without "
+                             "an entry in cdpc.stage.STAGES takes each axis from params, as ${section.key}")
+        axes.append((axis, key.group(1)))
+    return axes
+
+
+def _axis_values(params: config.Params, key: str) -> list:
+    """The values of a matrix axis: a params list, or a mapping's keys (study.tasks)."""
+    return list(_declared_value(params, key))
 
 
 def stage_spec(name: str, root: Path) -> Stage:

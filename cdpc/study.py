@@ -147,6 +147,30 @@ class SweepFiles:
         return self.root / "figures" / "sweeps" / self.sweep
 
 
+@dataclass(frozen=True)
+class ModelNoiseFiles:
+    """Where the model-noise runs (params `model_noise`, Table 3) write: each condition's returns
+    on the evaluation episodes, the table over seeds, its figure per task."""
+
+    root: Path
+
+    @property
+    def outputs(self) -> "ModelNoiseFiles":
+        """The same files where this process writes (see TaskFiles.outputs)."""
+        return ModelNoiseFiles(output_root(self.root))
+
+    def condition(self, task: str, seed: int, alpha) -> Path:
+        return self.root / "metrics" / "model_noise" / task / f"seed{seed}" / f"{condition_name(alpha)}.json"
+
+    def summary(self, suffix: str) -> Path:
+        """The table over seeds, `suffix` ".json" or ".csv"."""
+        return self.root / "metrics" / f"model_noise{suffix}"
+
+    def figure(self, task: str) -> Path:
+        """The figure's stem (plots.save adds .png and .pdf)."""
+        return self.root / "figures" / "model_noise" / task
+
+
 def assemble_inputs(files: TaskFiles) -> Path:
     """Copy the task's experts and datasets into files.inputs, whole or not at all."""
     sources = files.shared_inputs()
