@@ -36,7 +36,7 @@ baselines = {"bc_fractions": [0.1, 0.2, 0.5], "bc_iterations": 5000, "sac_gradie
              "reward_model_iterations": 2000, "reward_model_batch_pairs": 32}
 sac = {"batch_size": 128, "learning_rate": 0.0003, "net_arch": [256, 256], "buffer_size": 100000,
        "learning_starts": 1000, "gamma": 0.99, "tau": 0.005, "train_freq": 1, "gradient_steps": 1}
-episodes = 20  # evaluation.episodes: the evaluation episodes of every method
+episodes = 50  # evaluation.episodes: the evaluation episodes of every method
 max_episode_steps = 0
 
 # %%

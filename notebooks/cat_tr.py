@@ -33,7 +33,7 @@ cat_tr = {"timesteps": 204800, "n_steps": 2048, "n_epochs": 10, "batch_size": 64
        "value_hidden": [64, 64], "normalizer_steps": 1000, "log_std_init": 0.0}
 mpc = {"horizon": 20, "samples": 50, "noise_std": 0.05, "noise_on": "all", "iterations": 3, "elites": 5,
        "init_std": 0.05, "temperature": 1.0}
-evaluation = {"episodes": 20, "validation_episodes": 5, "planners": ["random_shooting", "cem", "mppi"]}
+evaluation = {"episodes": 50, "validation_episodes": 5, "planners": ["random_shooting", "cem", "mppi"]}
 max_episode_steps = 0
 
 # %%

@@ -40,7 +40,7 @@ settings = {"source_model_iterations": 5000, "rounds": 3, "steps_per_round": 700
 gamma = 0.99
 mpc = {"horizon": 20, "samples": 50, "noise_std": 0.05, "noise_on": "all", "iterations": 3, "elites": 5,
        "init_std": 0.05, "temperature": 1.0}
-evaluation = {"episodes": 20, "validation_episodes": 5, "planners": ["random_shooting", "cem", "mppi"]}
+evaluation = {"episodes": 50, "validation_episodes": 5, "planners": ["random_shooting", "cem", "mppi"]}
 max_episode_steps = 0
 
 # %%

@@ -31,7 +31,7 @@ task = "reacher-3joints"
 seed = 0
 naive_cdpc = {"iterations": 1000, "batch_pairs": 32, "lr": 0.001, "checkpoint_every": 100, "source_pairs": 5000,
          "hidden": [64, 64], "equal_threshold": 0.0}
-evaluation = {"episodes": 20, "validation_episodes": 5, "planners": ["random_shooting", "cem", "mppi"]}
+evaluation = {"episodes": 50, "validation_episodes": 5, "planners": ["random_shooting", "cem", "mppi"]}
 max_episode_steps = 0
 
 # %%

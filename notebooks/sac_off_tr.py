@@ -30,7 +30,7 @@ seed = 0
 gradient_steps = 10000  # baselines.sac_gradient_steps: the same as SAC-Off-RM's
 sac = {"batch_size": 128, "learning_rate": 0.0003, "net_arch": [256, 256], "buffer_size": 100000,
        "learning_starts": 1000, "gamma": 0.99, "tau": 0.005, "train_freq": 1, "gradient_steps": 1}
-episodes = 20  # evaluation.episodes: the evaluation episodes of every method
+episodes = 50  # evaluation.episodes: the evaluation episodes of every method
 max_episode_steps = 0
 
 # %%
