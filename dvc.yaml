@@ -1039,6 +1039,210 @@ stages:
             cache: false
             persist: true
 
+  # ---- Table 3 (App. F.1, params `model_noise`): CDPC planning through a noisy dynamics model, on the
+  # evaluation episodes. A condition (task, seed, alpha) is one stage item and one file.
+  model_noise:
+    matrix:
+      task: ${model_noise.tasks}
+      seed: ${model_noise.seeds}
+      alpha: ${model_noise.alphas}
+    cmd: python -m cdpc.stage model_noise ${item.task}/${item.seed}/${item.alpha}
+    meta: {default_minutes: 0.5}   # rough wall time, default profile (stage.check_inputs)
+    deps:
+      - notebooks/model_noise.py
+      - cdpc/__init__.py
+      - cdpc/config.py
+      - cdpc/data
+      - cdpc/envs/__init__.py
+      - cdpc/envs/families.py
+      - cdpc/envs/morphology.py
+      - cdpc/envs/mujoco_envs.py
+      - cdpc/envs/mujoco_pairs.py
+      - cdpc/envs/pairs.py
+      - cdpc/envs/robosuite_envs.py
+      - cdpc/envs/robosuite_pairs.py
+      - cdpc/envs/robosuite_rewards.py
+      - cdpc/envs/source_rewards.py
+      - cdpc/evaluate.py
+      - cdpc/experts.py
+      - cdpc/imagination.py
+      - cdpc/io.py
+      - cdpc/model_noise.py
+      - cdpc/models
+      - cdpc/mpc.py
+      - cdpc/paths.py
+      - cdpc/protocol.py
+      - cdpc/returns.py
+      - cdpc/rollouts.py
+      - cdpc/sb3_resume.py
+      - cdpc/stage.py
+      - cdpc/study.py
+      - cdpc/threads.py
+      - data/tasks/${item.task}   # Protocol reads D_tar's states (the noise's ranges) and labels
+      - data/cdpc/${item.task}/seed${item.seed}/models
+      - data/cdpc/${item.task}/seed${item.seed}/decoder_cdpc
+    params:
+      - model_noise.planner
+      - mpc
+      - evaluation
+      - decoder.gamma
+      - data.max_episode_steps
+    outs:
+      - data/notebooks/model_noise/${item.task}/${item.seed}/${item.alpha}.ipynb:
+          persist: true
+    metrics:
+      - metrics/model_noise/${item.task}/seed${item.seed}/${item.alpha}.json:
+          cache: false
+          persist: true
+
+  model_noise_table:  # Table 3 over seeds: CDPC at each alpha, paired with alpha = 0 and with SAC-Off-TR
+    cmd: python -m cdpc.stage model_noise_table
+    meta: {default_minutes: 0.2}   # rough wall time, default profile (stage.check_inputs)
+    deps:
+      - notebooks/model_noise_table.py
+      - cdpc/__init__.py
+      - cdpc/config.py
+      - cdpc/envs/__init__.py
+      - cdpc/envs/families.py
+      - cdpc/envs/morphology.py
+      - cdpc/envs/mujoco_envs.py
+      - cdpc/envs/mujoco_pairs.py
+      - cdpc/envs/pairs.py
+      - cdpc/envs/robosuite_envs.py
+      - cdpc/envs/robosuite_pairs.py
+      - cdpc/envs/robosuite_rewards.py
+      - cdpc/envs/source_rewards.py
+      - cdpc/io.py
+      - cdpc/methods.py
+      - cdpc/paths.py
+      - cdpc/plots.py
+      - cdpc/results.py
+      - cdpc/stage.py
+      - cdpc/statistics.py
+      - cdpc/study.py
+      - metrics/model_noise
+      - metrics/cdpc         # SAC-Off-TR's returns on the same initial states
+    params:
+      - model_noise
+    outs:
+      - data/notebooks/model_noise_table.ipynb:
+          persist: true
+      - figures/model_noise:
+          cache: false
+          persist: true
+    metrics:
+      - metrics/model_noise.json:
+          cache: false
+          persist: true
+      - metrics/model_noise.csv:
+          cache: false
+          persist: true
+
+  # ---- The decoder on what the planner asks (issue 14): among the candidates from one state, does
+  # each decoder rank them as their true returns do? Validation episodes; true returns by set_state.
+  candidate_ranking:
+    matrix:
+      task: ${study.tasks}
+      seed: ${study.seeds}
+    cmd: python -m cdpc.stage candidate_ranking ${item.task}/${item.seed}
+    meta: {default_minutes: 2}   # rough wall time, default profile (stage.check_inputs)
+    deps:
+      - notebooks/candidate_ranking.py
+      - cdpc/__init__.py
+      - cdpc/baselines/__init__.py
+      - cdpc/baselines/cat_tr.py
+      - cdpc/baselines/correspondence.py
+      - cdpc/baselines/offline_sac.py
+      - cdpc/baselines/reward_model.py
+      - cdpc/candidate_ranking.py
+      - cdpc/config.py
+      - cdpc/data
+      - cdpc/decoder_training.py
+      - cdpc/envs
+      - cdpc/evaluate.py
+      - cdpc/experts.py
+      - cdpc/imagination.py
+      - cdpc/io.py
+      - cdpc/losses.py
+      - cdpc/models
+      - cdpc/mpc.py
+      - cdpc/paths.py
+      - cdpc/protocol.py
+      - cdpc/resume.py
+      - cdpc/returns.py
+      - cdpc/rollouts.py
+      - cdpc/sb3_resume.py
+      - cdpc/stage.py
+      - cdpc/study.py
+      - cdpc/threads.py
+      - data/tasks/${item.task}   # Protocol reads D_tar's episodes and labels (preference accuracy)
+      - data/cdpc/${item.task}/seed${item.seed}/models
+      - data/cdpc/${item.task}/seed${item.seed}/decoder_cdpc
+      - data/cdpc/${item.task}/seed${item.seed}/decoder_no_pref
+      - data/cdpc/${item.task}/seed${item.seed}/dcc
+      - data/cdpc/${item.task}/seed${item.seed}/cmd
+      - data/cdpc/${item.task}/seed${item.seed}/cat_tr
+    params:
+      - mpc
+      - evaluation
+      - decoder.gamma
+      - data.max_episode_steps
+    outs:
+      - data/notebooks/candidate_ranking/${item.task}/${item.seed}.ipynb:
+          persist: true
+    metrics:
+      - metrics/candidate_ranking/${item.task}/seed${item.seed}.json:
+          cache: false
+          persist: true
+      - metrics/candidate_ranking/${item.task}/seed${item.seed}.csv:
+          cache: false
+          persist: true
+
+  candidate_ranking_figure:   # each decoder over seeds: within-state rank correlations beside preference accuracy
+    foreach: ${study.tasks}
+    do:
+      cmd: python -m cdpc.stage candidate_ranking_figure ${key}
+      meta: {default_minutes: 0.2}   # rough wall time, default profile (stage.check_inputs)
+      deps:
+        - notebooks/candidate_ranking_figure.py
+        - cdpc/__init__.py
+        - cdpc/config.py
+        - cdpc/envs/__init__.py
+        - cdpc/envs/families.py
+        - cdpc/envs/morphology.py
+        - cdpc/envs/mujoco_envs.py
+        - cdpc/envs/mujoco_pairs.py
+        - cdpc/envs/pairs.py
+        - cdpc/envs/robosuite_envs.py
+        - cdpc/envs/robosuite_pairs.py
+        - cdpc/envs/robosuite_rewards.py
+        - cdpc/envs/source_rewards.py
+        - cdpc/io.py
+        - cdpc/methods.py
+        - cdpc/paths.py
+        - cdpc/plots.py
+        - cdpc/stage.py
+        - cdpc/study.py
+        - metrics/candidate_ranking/${key}
+      params:
+        - study.seeds
+      outs:
+        - data/notebooks/candidate_ranking_figure/${key}.ipynb:
+            persist: true
+        - figures/candidate_ranking/${key}.png:
+            cache: false
+            persist: true
+        - figures/candidate_ranking/${key}.pdf:
+            cache: false
+            persist: true
+      metrics:
+        - metrics/candidate_ranking/${key}.json:
+            cache: false
+            persist: true
+        - metrics/candidate_ranking/${key}.csv:
+            cache: false
+            persist: true
+
   claims:             # the study's headline: each claim of the paper, holds / does not hold / not tested
     cmd: python -m cdpc.stage claims
     meta: {default_minutes: 0.3}   # rough wall time, default profile (stage.check_inputs)
@@ -1062,10 +1266,12 @@ stages:
       - cdpc/plots.py
       - cdpc/results.py
       - cdpc/stage.py
+      - cdpc/statistics.py
       - cdpc/study.py
       - metrics/cdpc         # every method's per-seed returns and accuracies, of every task
       - metrics/gridworld.json
       - metrics/gridworld_runs.csv
+      - metrics/model_noise.json   # Table 3, paired with SAC-Off-TR
     params:
       - study.tasks
       - study.seeds

@@ -571,3 +571,71 @@ def plot_sweep(summary: pd.DataFrame, key: str, title: str, note: str, current: 
     axes[0, -1].legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.02, 1.0))
     fig.tight_layout()
     return fig
+
+
+# ------------------------------------------------------------------ Table 3: a noisy dynamics model
+
+
+def plot_model_noise(summary: pd.DataFrame, reference: pd.DataFrame, title: str, note: str) -> plt.Figure:
+    """CDPC's final return against the noise α on its model, one panel per task (App. F.1, Table 3).
+
+    summary: task, alpha, mean, low, high (CDPC through the noisy model); reference: task,
+    method, mean, low, high of methods that use no model (SAC-Off-TR), a level and its band.
+    The α tried sit evenly spaced (0 and values decades apart).
+    """
+    tasks = list(dict.fromkeys(summary["task"]))
+    alphas = sorted(summary["alpha"].unique())
+    fig, axes = plt.subplots(1, len(tasks), figsize=(5.0 * len(tasks) + 1.6, 3.4), squeeze=False)
+    for ax, task in zip(axes[0], tasks):
+        rows = summary[summary["task"] == task].sort_values("alpha")
+        x = rows["alpha"].map({alpha: index for index, alpha in enumerate(alphas)})
+        color = method_color("cdpc")
+        ax.plot(x, rows["mean"], marker="o", ms=4, color=color, label=f"{method_label('cdpc')}, noisy model")
+        ax.fill_between(x, rows["low"], rows["high"], color=color, alpha=0.2, lw=0)
+        for level in reference[reference["task"] == task].itertuples():
+            other = method_color(level.method, "#777777")
+            ax.axhline(level.mean, color=other, ls="--", lw=1.2, label=f"{method_label(level.method)}, no model")
+            ax.axhspan(level.low, level.high, color=other, alpha=0.12, lw=0)
+        ax.set_xticks(range(len(alphas)), [f"{alpha:g}" for alpha in alphas])
+        ax.set_xlabel("α: noise std / the dimension's range in D_tar")
+        ax.set_ylabel("final true return")
+        if len(tasks) > 1:
+            ax.set_title(task, fontsize="medium")
+    if len(tasks) == 1:
+        _titled(axes[0, 0], f"{tasks[0]}: {title}", note)
+    else:
+        fig.suptitle(f"{title}\n{note}", fontsize="medium")
+    axes[0, -1].legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.02, 1.0))
+    fig.tight_layout()
+    return fig
+
+
+# ------------------------------------------------------------------ the decoder on what the planner asks
+
+RANKING_PANELS = {
+    "imagined": "rank correlation, planner's scores\n(imagined candidates) vs true return",
+    "real": "rank correlation, decoded return\nof the real candidates vs true return",
+    "preference_accuracy": "held-out preference accuracy\n(whole D_tar trajectories)",
+}
+
+
+def plot_candidate_ranking(summary: pd.DataFrame, title: str, note: str) -> plt.Figure:
+    """Each decoder's within-state rank correlations beside its preference accuracy, one panel each.
+
+    summary: method, metric (a key of RANKING_PANELS), mean, low, high; one row per decoder in
+    each panel, the same order in all (the first panel's, best on top).
+    """
+    order = summary[summary["metric"] == "imagined"].sort_values("mean")["method"].tolist()
+    fig, axes = plt.subplots(1, len(RANKING_PANELS), figsize=(11.5, 0.36 * len(order) + 1.9), sharey=True)
+    for ax, (metric, label) in zip(axes, RANKING_PANELS.items()):
+        rows = summary[summary["metric"] == metric].set_index("method").loc[order]
+        for row, (method, r) in enumerate(rows.iterrows()):
+            color = method_color(method, "#777777")
+            ax.plot([r["low"], r["high"]], [row, row], color=color, lw=2.5, solid_capstyle="butt")
+            ax.plot(r["mean"], row, "o", color=color, ms=5)
+        ax.axvline(0.5 if metric == "preference_accuracy" else 0.0, color="#444444", ls=":", lw=1)
+        ax.set_xlabel(label, fontsize="small")
+    axes[0].set_yticks(range(len(order)), [method_label(m) for m in order])
+    fig.suptitle(f"{title}\n{note}", fontsize="medium")
+    fig.tight_layout()
+    return fig

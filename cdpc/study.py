@@ -171,6 +171,33 @@ class ModelNoiseFiles:
         return self.root / "figures" / "model_noise" / task
 
 
+@dataclass(frozen=True)
+class CandidateRankingFiles:
+    """Where the within-state ranking of the planner's candidates (`cdpc.candidate_ranking`) writes:
+    each run's per-state rows and summary, the summary over seeds, its figure, per task."""
+
+    root: Path
+    task: str
+
+    @property
+    def outputs(self) -> "CandidateRankingFiles":
+        """The same files where this process writes (see TaskFiles.outputs)."""
+        return CandidateRankingFiles(output_root(self.root), self.task)
+
+    def run(self, seed: int, suffix: str) -> Path:
+        """A learning run's summary (".json") or per-state rows (".csv")."""
+        return self.root / "metrics" / "candidate_ranking" / self.task / f"seed{seed}{suffix}"
+
+    def summary(self, suffix: str) -> Path:
+        """The summary over seeds, `suffix` ".json" or ".csv"."""
+        return self.root / "metrics" / "candidate_ranking" / f"{self.task}{suffix}"
+
+    @property
+    def figure(self) -> Path:
+        """The figure's stem (plots.save adds .png and .pdf)."""
+        return self.root / "figures" / "candidate_ranking" / self.task
+
+
 def assemble_inputs(files: TaskFiles) -> Path:
     """Copy the task's experts and datasets into files.inputs, whole or not at all."""
     sources = files.shared_inputs()

@@ -54,6 +54,7 @@ from cdpc import config, methods, plots, results
 from cdpc.io import write_json, write_text
 from cdpc.paths import output_root, project_root
 from cdpc.results import StageResults
+from cdpc.statistics import BOOTSTRAP_REPS, BOOTSTRAP_SEED, CROSSED_NOTE, crossed_bootstrap, seed_t_interval
 from cdpc.study import TaskFiles
 
 config.validate_study(tasks, seeds)
@@ -61,37 +62,13 @@ tasks = list(tasks)  # the task names; their envs are the pair table's (checked 
 root = project_root()
 out_root = output_root(root)
 plots.apply_style()
-BOOTSTRAP_REPS, BOOTSTRAP_SEED = 10_000, 0
 
 # %% [markdown]
-# ## The paired statistics
+# ## Each task's returns and accuracies, per seed and initial state
+#
+# (The paired statistics, `crossed_bootstrap` and `seed_t_interval`, live in `cdpc.statistics`.)
 
 # %%
-def crossed_bootstrap(differences: np.ndarray, reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED):
-    """Mean and 95% percentile interval of differences[seeds, initial states], resampling both axes.
-
-    One draw picks seeds and initial states with replacement, independently, and keeps their
-    crossing: a seed drawn twice brings all its initial states twice, as a second learning run
-    would. The same draws serve every comparison (one generator, reseeded per call).
-    """
-    rng = np.random.default_rng(seed)
-    n_seeds, n_states = differences.shape
-    seed_draws = rng.integers(0, n_seeds, size=(reps, n_seeds))
-    state_draws = rng.integers(0, n_states, size=(reps, n_states))
-    means = differences[seed_draws[:, :, None], state_draws[:, None, :]].mean(axis=(1, 2))
-    low, high = np.quantile(means, [0.025, 0.975])
-    return float(differences.mean()), float(low), float(high)
-
-
-def seed_t_interval(differences: np.ndarray):
-    """Mean and 95% t-interval over seeds of per-seed differences (NaNs with fewer than two)."""
-    mean = float(np.mean(differences))
-    if len(differences) < 2:
-        return mean, float("nan"), float("nan")
-    half = stats.t.ppf(0.975, len(differences) - 1) * stats.sem(differences)
-    return mean, mean - half, mean + half
-
-
 def completed_results(task: str) -> list[StageResults]:
     """The results of `task`'s method stages, one per (stage, seed), for the stages run for every seed."""
     files = TaskFiles(root, task)
@@ -165,9 +142,6 @@ NOT_TESTED = [
     dict(id="domain_similarity", where="§6.2, Fig. 11",
          paper="reliably achieve cross-domain transfer despite the slight decrease ... with the number of joints",
          needs="reacher-4/5/6joints in study.tasks (issue 14, Fig. 11)"),
-    dict(id="noisy_dynamics", where="App. F.1, Table 3",
-         paper="the performance of CDPC is only slightly affected ... superior to SAC-Off-TR",
-         needs="model noise in the planner (issue 14, Table 3)"),
     dict(id="other_families", where="abstract, §6",
          paper="effective and data-efficient knowledge transfer across domains, outperforming state-of-the-art CDRL",
          needs=f"the other tasks ({PAPER_TASKS}; issue 16)"),
@@ -276,8 +250,32 @@ for task in tasks:
         "CDPC − method (final return)", zoom=zoom,
         reference={"no difference": 0.0},
         note=f"mean over {len(seeds)} seeds × {int(rows['states'].iloc[0])} shared initial states; "
-             "95% crossed bootstrap over seeds and initial states")
+             f"{CROSSED_NOTE}")
     plots.show(fig, fig_dir / f"paired_differences_{task}")
+
+# %% [markdown]
+# ## A noisy dynamics model (App. F.1, Table 3)
+#
+# Read from stage `model_noise_table`: CDPC planning through a model whose every imagined state
+# gets noise of std α × the dimension's range, paired per (seed, initial state) with SAC-Off-TR.
+# The paper's claim is two-fold; its testable part decides: CDPC stays above SAC-Off-TR at
+# every α (each interval above 0). What the noise costs (CDPC(α) − CDPC(0)) is in the evidence.
+
+# %%
+noise = json.loads((root / "metrics" / "model_noise.json").read_text())
+noise_rows = []
+for task, conditions in noise["conditions"].items():
+    evidence = "; ".join(
+        f"α {alpha}: {c['vs_sac_off_tr_mean']:+.3g} [{c['vs_sac_off_tr_low']:+.3g}, {c['vs_sac_off_tr_high']:+.3g}] "
+        f"(vs α 0: {c['vs_clean_mean']:+.3g} [{c['vs_clean_low']:+.3g}, {c['vs_clean_high']:+.3g}])"
+        for alpha, c in conditions.items())
+    noise_rows.append(dict(
+        claim="noisy_dynamics", task=task, where="App. F.1, Table 3",
+        paper="the performance of CDPC is only slightly affected ... superior to SAC-Off-TR",
+        comparison=f"CDPC(α) − SAC-Off-TR > 0 for every α in {noise['alphas']} (model noise std α × range)",
+        evidence="return CDPC(α) − SAC-Off-TR: " + evidence,
+        verdict="holds" if all(c["vs_sac_off_tr_low"] > 0 for c in conditions.values()) else "does not hold"))
+display(pd.DataFrame(noise_rows)[["task", "verdict", "evidence"]])
 
 # %% [markdown]
 # ## The table
@@ -285,7 +283,7 @@ for task in tasks:
 # %%
 untested = [dict(claim=c["id"], task="—", where=c["where"], paper=c["paper"], comparison="—",
                  evidence=f"needs {c['needs']}", verdict="not tested") for c in NOT_TESTED]
-table = pd.DataFrame(gridworld_rows + task_rows + untested)[
+table = pd.DataFrame(gridworld_rows + task_rows + noise_rows + untested)[
     ["claim", "task", "where", "paper", "comparison", "evidence", "verdict"]]
 # the readable table (README, figures/claims/claims.md); claims.csv keeps every column
 markdown = table[["claim", "task", "where", "verdict", "evidence"]].to_markdown(index=False)
