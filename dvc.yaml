@@ -892,6 +892,7 @@ stages:
         - cdpc/rollouts.py
         - cdpc/sb3_resume.py
         - cdpc/stage.py
+        - cdpc/statistics.py
         - cdpc/study.py
         - cdpc/threads.py
         - metrics/cdpc/${key}

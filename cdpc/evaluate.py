@@ -1,4 +1,4 @@
-"""Measuring methods: true target returns on fresh initial states, preference accuracy, intervals.
+"""Measuring methods: true target returns on fresh initial states, preference accuracy, decoder curves.
 
 This module is on the privileged side of the reward firewall: it runs policies in the
 target env and reads the env's true reward, to *measure*. Nothing it computes is fed to a
@@ -11,7 +11,7 @@ learner. Its reference policies:
 
 Seeds. Evaluation episode i resets the env with seed `EVALUATION_SEED + i`, the same for
 every method and every learning seed, so methods are compared on identical initial states
-(and an interval can be stratified by them). The decoder curve (Fig. 6) uses other
+(and a comparison can be paired by them). The decoder curve (Fig. 6) uses other
 episodes, `VALIDATION_SEED + i`: choices made by looking at the curve never see the
 evaluation's initial states. Both are far from D_tar's reset seeds, which are hashed from
 the data seed (`cdpc.data.collect.default_reset_seed_base`).
@@ -19,7 +19,6 @@ the data seed (`cdpc.data.collect.default_reset_seed_base`).
 
 from __future__ import annotations
 
-import warnings
 from typing import Callable, Iterable
 
 import numpy as np
@@ -109,36 +108,3 @@ def normalized_score(value, random_return: float, expert_return: float):
     if expert_return == random_return:
         raise ValueError("expert and random returns are equal: the normalised score is undefined")
     return (np.asarray(value, dtype=np.float64) - random_return) / (expert_return - random_return)
-
-
-def interval_estimates(returns: dict[str, np.ndarray], *, reps: int = 2000, seed: int = 0) -> pd.DataFrame:
-    """Mean and 95% interval of each method's returns [seeds, episodes], by rliable's stratified bootstrap.
-
-    The strata are the evaluation episodes (the same initial states for every method and
-    seed); within each, seeds are resampled. One row per method: mean, low, high.
-    """
-    from rliable import library as rly  # imports arch: slow, so only when needed
-
-    matrices = {}
-    for method, values in returns.items():
-        matrix = np.asarray(values, dtype=np.float64)
-        if matrix.ndim != 2 or matrix.size == 0:
-            raise ValueError(f"returns[{method!r}] must be a non-empty [seeds, episodes] array, got {matrix.shape}")
-        matrices[method] = matrix
-    means, intervals = {}, {}
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", FutureWarning)  # arch's deprecation notices
-        # rliable's stratified bootstrap draws from NumPy's *global* stream (its random_state
-        # argument never reaches the draws), so seed that stream per method and restore it.
-        outer = np.random.get_state()
-        try:
-            for method, matrix in matrices.items():
-                np.random.seed(seed)
-                mean, interval = rly.get_interval_estimates({method: matrix}, lambda x: np.array([x.mean()]),
-                                                            reps=reps)
-                means[method], intervals[method] = mean[method], interval[method]
-        finally:
-            np.random.set_state(outer)
-    return pd.DataFrame([{"method": m, "mean": float(means[m][0]), "low": float(intervals[m][0, 0]),
-                          "high": float(intervals[m][1, 0]), "seeds": matrices[m].shape[0],
-                          "episodes": matrices[m].shape[1]} for m in matrices])

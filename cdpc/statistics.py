@@ -9,6 +9,7 @@ states together. Preference accuracy is one number per decoder and seed: `seed_t
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 from scipy import stats
 
 BOOTSTRAP_REPS, BOOTSTRAP_SEED = 10_000, 0
@@ -33,6 +34,14 @@ def crossed_bootstrap(differences: np.ndarray, reps: int = BOOTSTRAP_REPS,
     means = differences[seed_draws[:, :, None], state_draws[:, None, :]].mean(axis=(1, 2))
     low, high = np.quantile(means, [0.025, 0.975])
     return float(differences.mean()), float(low), float(high)
+
+
+def interval_table(matrices: dict[str, np.ndarray]) -> pd.DataFrame:
+    """`crossed_bootstrap` of each method's returns [seeds, initial states]: one row per method,
+    mean, low, high, seeds, episodes (the same draws for every method of the same shape)."""
+    return pd.DataFrame([{"method": method, **dict(zip(("mean", "low", "high"), crossed_bootstrap(matrix))),
+                          "seeds": np.shape(matrix)[0], "episodes": np.shape(matrix)[1]}
+                         for method, matrix in matrices.items()])
 
 
 def seed_t_interval(differences: np.ndarray) -> tuple[float, float, float]:

@@ -19,9 +19,10 @@
 # `metrics/cdpc/<task>/seed<k>/`: no model runs in this notebook. A baseline stage that has
 # not run is left out of the figures.
 #
-# Intervals: final returns get rliable's stratified-bootstrap 95% interval (strata: the
-# evaluation episodes, which share their initial states across methods and seeds; seeds
-# resampled within each); curves and accuracies get a 95% t-interval over seeds.
+# Intervals: final returns get a 95% crossed bootstrap over seeds and initial states
+# (`cdpc.statistics`: every method ran the same evaluation initial states with every seed, and
+# both are resampled, so an interval covers both spreads), and so do the paired differences;
+# curves and accuracies get a 95% t-interval over seeds.
 
 # %% tags=["parameters"]
 task = "reacher-3joints"
@@ -41,6 +42,7 @@ from cdpc import config, evaluate, methods, plots, results
 from cdpc.io import write_json, write_text
 from cdpc.paths import project_root
 from cdpc.results import StageResults
+from cdpc.statistics import CROSSED_NOTE, interval_table
 from cdpc.study import TaskFiles
 
 config.validate_study([task], seeds)
@@ -64,7 +66,7 @@ print("stages found:", ", ".join(stages))
 # %%
 matrices = {m: returns[returns["method"] == m].pivot(index="seed", columns="episode", values="return").to_numpy()
             for m in method_names}
-summary = evaluate.interval_estimates(matrices)
+summary = interval_table(matrices)
 random_return, expert_return = summary.set_index("method").loc[["random", "expert"], "mean"]
 zero_return = summary.set_index("method").loc["zero_action", "mean"]
 for column in ("mean", "low", "high"):
@@ -102,9 +104,9 @@ checks["cdpc_zero_normalized_score_at_least_0.9"] = bool(by_method.loc["cdpc", "
 checks["cdpc_closes_half_the_gap_from_bc_to_expert"] = bool(gap_share >= 0.5)
 
 # The same comparisons paired: every method ran the same initial states, so the per-episode
-# difference CDPC − other (bootstrapped the same way) removes the spread between initial states.
-paired = evaluate.interval_estimates({other: matrices["cdpc"] - matrices[other]
-                                      for other in ("bc", "cdpc_no_pref", "untrained_decoder")})
+# difference CDPC − other (bootstrapped the same way) removes what the initial states share.
+paired = interval_table({other: matrices["cdpc"] - matrices[other]
+                         for other in ("bc", "cdpc_no_pref", "untrained_decoder")})
 paired_checks = {f"cdpc_paired_above_{row.method}": bool(row.low > 0) for row in paired.itertuples()}
 display(paired.round(3))
 {**checks, "gap_share_from_bc_to_expert": round(gap_share, 3)}, paired_checks
@@ -182,7 +184,7 @@ if "naive_cdpc" in stages:
 # ## The planners compared, and every method's final return
 
 # %%
-final_note = f"mean of {len(seeds)} seeds × {episodes} evaluation episodes; 95% stratified-bootstrap interval"
+final_note = f"mean of {len(seeds)} seeds × {episodes} evaluation episodes; {CROSSED_NOTE}"
 planners = [m for m in ("cdpc", "cdpc_cem", "cdpc_mppi") if m in matrices]
 fig_planners = plots.plot_method_intervals(summary[summary["method"].isin(planners)], f"{task}: planners",
                                            "final true target return", note=final_note,
@@ -211,6 +213,7 @@ files.outputs.summary(".csv").parent.mkdir(parents=True, exist_ok=True)
 write_text(files.outputs.summary(".csv"), summary.to_csv(index=False))
 write_json(files.outputs.summary(".json"), {
     "task": task, "seeds": seeds, "episodes": int(summary["episodes"].iloc[0]),
+    "interval": f"final returns and paired differences: {CROSSED_NOTE}; accuracies: 95% t-interval over seeds",
     "methods": {row.method: {"mean": row.mean, "low": row.low, "high": row.high,
                              "normalized_score": row.normalized_mean,
                              "zero_normalized_score": row.zero_normalized_mean} for row in summary.itertuples()},

@@ -60,22 +60,6 @@ def test_normalized_score():
         evaluate.normalized_score(1.0, 2.0, 2.0)
 
 
-def test_interval_estimates_contain_the_mean_and_shrink_with_data():
-    rng = np.random.default_rng(0)
-    small = rng.normal(0, 1, (3, 10))
-    large = rng.normal(0, 1, (3, 200))
-    table = evaluate.interval_estimates({"small": small, "large": large, "constant": np.full((3, 5), 2.0)},
-                                        reps=500).set_index("method")
-    for method in ("small", "large"):
-        assert table.loc[method, "low"] <= table.loc[method, "mean"] <= table.loc[method, "high"]
-    assert (table.loc["large", "high"] - table.loc["large", "low"]) < (table.loc["small", "high"] - table.loc["small", "low"])
-    assert table.loc["constant", "low"] == table.loc["constant", "high"] == 2.0
-    again = evaluate.interval_estimates({"small": small}, reps=500)
-    assert again.loc[0, "low"] == table.loc["small", "low"]  # seeded: deterministic
-    with pytest.raises(ValueError, match="seeds, episodes"):
-        evaluate.interval_estimates({"bad": np.zeros(4)})
-
-
 def test_random_policy_is_reproducible_per_episode():
     policy = evaluate.RandomPolicy([-1, -1], [1, 1])
     policy.reset(7)
