@@ -1152,7 +1152,6 @@ stages:
       - cdpc/__init__.py
       - cdpc/baselines/__init__.py
       - cdpc/baselines/cat_tr.py
-      - cdpc/baselines/correspondence.py
       - cdpc/baselines/offline_sac.py
       - cdpc/baselines/reward_model.py
       - cdpc/candidate_ranking.py

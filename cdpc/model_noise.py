@@ -9,13 +9,15 @@ D_tar: states only, no rewards).
 `NoisyDynamics` wraps the trained `EnsembleDynamics` for the planner (`cdpc.imagination`
 reads a model through `inference(device)`): every imagined next state, of every candidate and
 member, gets its noise. The noise comes from one seeded torch stream for all the episodes run
-in lockstep, so a run is deterministic for a seed and α, but an episode's noise depends on
-which episodes run beside it. With α = 0 no noise is drawn: the planner is exactly the
-evaluation's.
+in lockstep, drawn on the CPU (the same numbers on any device), from a seed of its own
+(`noise_seed`: the learning seed tagged, so it never coincides with a planner's stream). A run
+is deterministic for a seed and α, but an episode's noise depends on which episodes run beside
+it. With α = 0 no noise is drawn: the planner is exactly the evaluation's.
 """
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 from cdpc.data import PaddedEpisodes
@@ -48,8 +50,16 @@ class NoisyDynamics:
         return self
 
     def inference(self, device: torch.device) -> "NoisyStep":
-        generator = torch.Generator(device=device).manual_seed(self.seed)
+        generator = torch.Generator().manual_seed(noise_seed(self.seed))
         return NoisyStep(self.dynamics.inference(device), self.std.to(device), generator)
+
+
+NOISE_TAG = 0x7AB1E3  # Table 3's stream: tagged so that it is no planner's (those are seeded by episode)
+
+
+def noise_seed(seed: int) -> int:
+    """The model noise's seed for learning seed `seed`, apart from every planner's seed."""
+    return int(np.random.SeedSequence([int(seed), NOISE_TAG]).generate_state(1)[0])
 
 
 class NoisyStep:
@@ -64,7 +74,7 @@ class NoisyStep:
 
     def step(self, states: torch.Tensor, actions: torch.Tensor, out: torch.Tensor | None = None) -> torch.Tensor:
         next_states = self.exact.step(states, actions, out=out)
-        if self.noisy:
-            noise = torch.randn(next_states.shape, generator=self.generator, device=next_states.device)
+        if self.noisy:  # drawn on the CPU: the same noise on any device
+            noise = torch.randn(next_states.shape, generator=self.generator).to(next_states.device)
             next_states.addcmul_(noise, self.std)
         return next_states

@@ -615,6 +615,7 @@ def plot_model_noise(summary: pd.DataFrame, reference: pd.DataFrame, title: str,
 RANKING_PANELS = {
     "imagined": "rank correlation, planner's scores\n(imagined candidates) vs true return",
     "real": "rank correlation, decoded return\nof the real candidates vs true return",
+    "gain_share": "share of the best candidate's gain\nthat the planner's pick gets",
     "preference_accuracy": "held-out preference accuracy\n(whole D_tar trajectories)",
 }
 
@@ -625,8 +626,8 @@ def plot_candidate_ranking(summary: pd.DataFrame, title: str, note: str) -> plt.
     summary: method, metric (a key of RANKING_PANELS), mean, low, high; one row per decoder in
     each panel, the same order in all (the first panel's, best on top).
     """
-    order = summary[summary["metric"] == "imagined"].sort_values("mean")["method"].tolist()
-    fig, axes = plt.subplots(1, len(RANKING_PANELS), figsize=(11.5, 0.36 * len(order) + 1.9), sharey=True)
+    order = summary[summary["metric"] == "imagined"].sort_values("mean", na_position="first")["method"].tolist()
+    fig, axes = plt.subplots(1, len(RANKING_PANELS), figsize=(14.0, 0.36 * len(order) + 1.9), sharey=True)
     for ax, (metric, label) in zip(axes, RANKING_PANELS.items()):
         rows = summary[summary["metric"] == metric].set_index("method").loc[order]
         for row, (method, r) in enumerate(rows.iterrows()):

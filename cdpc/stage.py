@@ -249,6 +249,14 @@ def pipeline_stage(root: Path, name: str) -> Stage | None:
             raise StageError(f"stage {name!r} in dvc.yaml: a notebook stage without an entry in cdpc.stage.STAGES "
                              "runs once, per task (foreach: ${study.tasks}) or per item of a matrix over params")
     axes = _matrix_axes(name, matrix or {})
+    item = "${key}" if foreach is not None else "/".join(f"${{item.{axis}}}" for axis, _ in axes)
+    expected_cmd = f"python -m cdpc.stage {name} {item}".strip()
+    if body["cmd"].strip() != expected_cmd:  # the runner parses the item in the axes' order
+        raise StageError(f"stage {name!r} in dvc.yaml: its cmd must be {expected_cmd!r}, got {body['cmd']!r}")
+    clashes = sorted({axis for axis, _ in axes} & {key.split(".")[-1] for key in keys})
+    if clashes:
+        raise StageError(f"stage {name!r} in dvc.yaml: {clashes} name both a matrix axis and a params key; "
+                         "list the key's section instead")
 
     def items(params: config.Params) -> list[str]:
         return ["/".join(map(condition_name, combo))
@@ -277,7 +285,13 @@ def _matrix_axes(name: str, matrix: dict) -> list[tuple[str, str]]:
 
 def _axis_values(params: config.Params, key: str) -> list:
     """The values of a matrix axis: a params list, or a mapping's keys (study.tasks)."""
-    return list(_declared_value(params, key))
+    try:
+        value = _declared_value(params, key)
+    except AttributeError:
+        raise StageError(f"dvc.yaml: a matrix axis reads params key {key!r}, which params.yaml has not") from None
+    if not isinstance(value, (list, dict)):
+        raise StageError(f"dvc.yaml: a matrix axis reads params key {key!r} = {value!r}: expected a list or a mapping")
+    return list(value)
 
 
 def stage_spec(name: str, root: Path) -> Stage:

@@ -26,6 +26,9 @@
 # - `real`: the same for the decoded return of the candidates' real states: the decoder alone;
 # - `pick_gain` / `best_gain`: what the best-scored candidate gains over the candidates' mean,
 #   and what the best candidate would.
+#
+# At most 50 states of an episode are measured, evenly spaced. A target env that cannot be set
+# to an observation (robosuite) is not measured: the stage records that, and nothing else.
 
 # %% tags=["parameters"]
 task = "reacher-3joints"
@@ -43,7 +46,6 @@ check_inputs("candidate_ranking", f"{task}/{seed}")  # by hand: a missing input 
 
 # %%
 import pandas as pd
-from IPython.display import display
 
 from cdpc import candidate_ranking
 from cdpc.io import write_json, write_text
@@ -54,29 +56,32 @@ from cdpc.threads import torch_threads
 
 protocol = Protocol.from_parameters(task, seed, mpc=mpc, evaluation=evaluation, gamma=gamma,
                                     max_episode_steps=max_episode_steps)
-decoders = candidate_ranking.study_decoders(protocol.files.run(seed))
+decoders = candidate_ranking.study_decoders(protocol.files, seed)
 domains = protocol.domains
+measurable = candidate_ranking.measurable(domains.target_id)  # robosuite: its state is more than its observation
+print(f"{task}, seed {seed}: {len(decoders)} decoders" + ("" if measurable else
+      f"; {domains.target_id} cannot be set to an observation, so nothing is measured"))
 
 # %% [markdown]
 # ## Each decoder at the states its planner visits
 
 # %%
-per_state, summary = [], {}
+per_state, summary = [pd.DataFrame(columns=[*candidate_ranking.STATE_COLUMNS, "method"])], {}
 with torch_threads(1):  # one episode at a time: small batches, one thread is fastest
-    for method, decoder in decoders.items():
+    for method, decoder in (decoders if measurable else {}).items():
         states = candidate_ranking.visited_states_ranking(
             protocol.agent(decoder), decoder, domains.target_id, protocol.evaluation.validation_episodes,
             domains.source_reward, domains.source_act_dim, max_episode_steps, label=method)
         per_state.append(states.assign(method=method))
         summary[method] = {**candidate_ranking.summarise(states), "preference_accuracy": protocol.accuracy(decoder)}
 per_state = pd.concat(per_state, ignore_index=True)
-display(pd.DataFrame(summary).T.round(3))
+pd.DataFrame(summary).T.round(3)
 
 # %%
 files = CandidateRankingFiles(project_root(), task).outputs
 files.run(seed, ".json").parent.mkdir(parents=True, exist_ok=True)
 write_text(files.run(seed, ".csv"), per_state.to_csv(index=False))
-write_json(files.run(seed, ".json"), {"task": task, "seed": seed, "planner": "random_shooting",
+write_json(files.run(seed, ".json"), {"task": task, "seed": seed, "planner": "random_shooting", "measured": measurable,
                                       "validation_episodes": protocol.evaluation.validation_episodes,
                                       "samples": protocol.planner_settings.samples,
                                       "horizon": protocol.planner_settings.horizon, "decoders": summary})

@@ -262,8 +262,12 @@ for task in tasks:
 # every α (each interval above 0). What the noise costs (CDPC(α) − CDPC(0)) is in the evidence.
 
 # %%
-noise = json.loads((root / "metrics" / "model_noise.json").read_text())
-noise_rows = []
+noise_path = root / "metrics" / "model_noise.json"
+noise = json.loads(noise_path.read_text()) if noise_path.exists() else {"conditions": {}}
+noise_rows = [] if noise["conditions"] else [dict(
+    claim="noisy_dynamics", task="—", where="App. F.1, Table 3",
+    paper="the performance of CDPC is only slightly affected ... superior to SAC-Off-TR", comparison="—",
+    evidence="needs stage model_noise_table (metrics/model_noise.json)", verdict="not tested")]
 for task, conditions in noise["conditions"].items():
     evidence = "; ".join(
         f"α {alpha}: {c['vs_sac_off_tr_mean']:+.3g} [{c['vs_sac_off_tr_low']:+.3g}, {c['vs_sac_off_tr_high']:+.3g}] "
@@ -273,7 +277,8 @@ for task, conditions in noise["conditions"].items():
         claim="noisy_dynamics", task=task, where="App. F.1, Table 3",
         paper="the performance of CDPC is only slightly affected ... superior to SAC-Off-TR",
         comparison=f"CDPC(α) − SAC-Off-TR > 0 for every α in {noise['alphas']} (model noise std α × range)",
-        evidence="return CDPC(α) − SAC-Off-TR: " + evidence,
+        evidence=f"return CDPC(α) − SAC-Off-TR, {len(noise['seeds'])} seeds × "
+                 f"{next(iter(conditions.values()))['episodes']} states: " + evidence,
         verdict="holds" if all(c["vs_sac_off_tr_low"] > 0 for c in conditions.values()) else "does not hold"))
 display(pd.DataFrame(noise_rows)[["task", "verdict", "evidence"]])
 

@@ -21,7 +21,8 @@
 # every method's final return, so stage `model_noise_table` can pair each α with α = 0 and
 # with SAC-Off-TR. Nothing is chosen here, so evaluation episodes are the right ones.
 #
-# With α = 0 no noise is drawn: the returns equal the `evaluate` stage's CDPC row.
+# With α = 0 no noise is drawn: with the random-shooting planner (model_noise.planner) the returns
+# equal the `evaluate` stage's CDPC row.
 
 # %% tags=["parameters"]
 task = "reacher-3joints"

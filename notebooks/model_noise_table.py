@@ -48,9 +48,10 @@ from cdpc.study import ModelNoiseFiles, TaskFiles
 
 settings = config.validate_section("model_noise", model_noise)
 config.validate_study(settings.tasks, settings.seeds)
-if 0.0 not in settings.alphas:
+if 0 not in settings.alphas:
     raise config.ParamsError(f"model_noise.alphas = {settings.alphas} is not allowed here: Table 3 pairs every α "
                              "with α = 0, so the list must hold 0")
+zero = next(alpha for alpha in settings.alphas if alpha == 0)  # as params.yaml writes it (0 or 0.0): its file's name
 root = project_root()
 files = ModelNoiseFiles(root)
 plots.apply_style()
@@ -69,11 +70,12 @@ def condition_returns(task: str, alpha: float) -> pd.DataFrame:
     return pd.DataFrame.from_dict(rows, orient="index")
 
 
-def model_free_returns(task: str, method: str = "sac_off_tr") -> pd.DataFrame:
-    """A method's final returns [seeds, initial states] from its own stage."""
+def model_free_returns(task: str) -> pd.DataFrame:
+    """SAC-Off-TR's final returns [seeds, initial states], seeds in the settings' order."""
     table = pd.concat([StageResults(TaskFiles(root, task), seed, "sac_off_tr").read_returns().assign(seed=seed)
                        for seed in settings.seeds])
-    return table[table["method"] == method].pivot(index="seed", columns="episode", values="return")
+    return table[table["method"] == "sac_off_tr"].pivot(index="seed", columns="episode", values="return").loc[
+        settings.seeds]
 
 
 # %% [markdown]
@@ -82,8 +84,8 @@ def model_free_returns(task: str, method: str = "sac_off_tr") -> pd.DataFrame:
 # %%
 rows, references = [], []
 for task in settings.tasks:
-    clean, sac = condition_returns(task, 0.0), model_free_returns(task)
-    if clean.shape != sac.shape:
+    clean, sac = condition_returns(task, zero), model_free_returns(task)
+    if list(clean.index) != list(sac.index) or list(clean.columns) != list(sac.columns):  # paired row by row
         raise ValueError(f"{task}: CDPC ran {clean.shape[1]} evaluation episodes a seed, SAC-Off-TR "
                          f"{sac.shape[1]}: rerun both with the same evaluation.episodes")
     references.append({"task": task, "method": "sac_off_tr",

@@ -9,7 +9,8 @@ The closure follows `import` and `from ... import` statements anywhere in a file
 inside functions included), the package `__init__` files that importing a submodule runs, and
 string constants that name a cdpc module ("cdpc.envs.robosuite_pairs", or a gymnasium entry
 point "cdpc.envs.mujoco_envs:Class"): the family modules and env classes are imported by name.
-A directory whose every file is in the closure is written as the directory.
+A directory whose every file is in the closure is written as the directory (exact because cdpc/
+holds Python files only: tests/test_code_deps.py checks it).
 
     python scripts/code_deps.py            # report the stages whose deps differ
     python scripts/code_deps.py --write    # rewrite those deps in dvc.yaml (comments kept)
@@ -43,9 +44,7 @@ def module_file(name: str, root: Path = ROOT) -> Path | None:
 
 def imported_modules(path: Path, root: Path = ROOT) -> set[str]:
     """The cdpc modules `path` imports or names in a string constant."""
-    package = ".".join(path.relative_to(root).with_suffix("").parts)
-    if path.name != "__init__.py":
-        package = package.rpartition(".")[0]
+    package = ".".join(path.relative_to(root).parts[:-1])  # the package a relative import starts from
     found: set[str] = set()
     for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.Import):
@@ -117,10 +116,12 @@ def expected_code_deps(body: dict, root: Path = ROOT) -> list[str]:
 
 
 def rewrite(text: str, wanted: dict[str, list[str]]) -> str:
-    """dvc.yaml's text with each named stage's cdpc deps replaced by `wanted[stage]`."""
+    """dvc.yaml's text with each named stage's cdpc deps replaced by `wanted[stage]` (other lines kept)."""
     lines, out, stage, done = text.splitlines(keepends=True), [], None, set()
     for line in lines:
-        top = re.match(r"^  (\w+):", line)
+        if re.match(r"^\S", line):  # a top-level key (stages:, plots:): no stage's lines until the next
+            stage = None
+        top = re.match(r"^  ([^\s#:][^:]*):", line)
         if top:
             stage = top.group(1)
         if stage in wanted and re.match(r"^\s+deps: \*\w+", line):
@@ -135,6 +136,13 @@ def rewrite(text: str, wanted: dict[str, list[str]]) -> str:
     missing = set(wanted) - done
     if missing:
         raise ValueError(f"dvc.yaml: no cdpc dep line to replace in stages {sorted(missing)}")
+    new_stages = {name: spec.get("do", spec) for name, spec in yaml.safe_load("".join(out))["stages"].items()}
+    old_stages = {name: spec.get("do", spec) for name, spec in yaml.safe_load(text)["stages"].items()}
+    for name, body in new_stages.items():  # nothing but the wanted lists may have changed
+        expected = wanted.get(name, declared_code_deps(old_stages[name]))
+        if declared_code_deps(body) != expected:
+            raise ValueError(f"dvc.yaml: rewriting would leave stage {name}'s code deps at "
+                             f"{declared_code_deps(body)}, not {expected}; edit it by hand")
     return "".join(out)
 
 
@@ -142,8 +150,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--write", action="store_true", help="rewrite the stages whose code deps differ")
     args = parser.parse_args(argv)
-    wrong = {name: expected_code_deps(body) for name, body in stages().items()
-             if declared_code_deps(body) != expected_code_deps(body)}
+    expected = {name: expected_code_deps(body) for name, body in stages().items()}
+    wrong = {name: deps for name, deps in expected.items() if declared_code_deps(stages()[name]) != deps}
     if not wrong:
         print("every stage's code deps are its import closure")
         return 0

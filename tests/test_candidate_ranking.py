@@ -20,7 +20,8 @@ def test_a_window_from_a_set_state_is_the_episode_itself():
     for _ in range(5):  # a state inside an episode, not its start
         observation = env.step(env.action_space.sample())[0]
     actions = np.random.default_rng(0).uniform(-1, 1, size=(3, 6, 3))
-    returns, states = candidate_ranking.window_outcomes(probe, observation, actions)
+    returns, states, mask = candidate_ranking.window_outcomes(probe, observation, actions)
+    assert mask.all()  # Reacher has no terminal states
     snapshot = env.unwrapped.data.qpos.copy(), env.unwrapped.data.qvel.copy()
     for i in range(3):
         env.unwrapped.set_state(*snapshot)

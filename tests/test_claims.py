@@ -60,7 +60,7 @@ def test_planted_differences_decide_the_verdicts(claims_project):
     # initial states alone, e.g. a t-interval of seed-averaged differences, has zero width).
     plant(claims_project, "sac_off_tr", lambda seed, cdpc: cdpc - (1.5 if seed < 2 else -1.5))
     # States: +5 on half the states, −4 on the others, alike for every seed (resampling seeds
-    # within each state, the stratified bootstrap of the figures, has zero width).
+    # within each state, as rliable's stratified bootstrap does, has zero width).
     plant(claims_project, "sac_off_rm", lambda seed, cdpc: cdpc - np.where(states < 10, 5.0, -4.0))
     summary, table = claims(claims_project)
 

@@ -61,8 +61,25 @@ def test_a_directory_stands_for_its_files_only_when_all_are_in(tmp_path):
 
 
 def test_write_replaces_only_the_code_deps():
-    text = ("stages:\n  one:\n    deps:\n      - notebooks/one.py\n      - cdpc   # all\n      - data/x\n"
-            "  two:\n    deps: *shared\n")
-    out = code_deps.rewrite(text, {"one": ["cdpc/a.py", "cdpc/b"], "two": ["cdpc/a.py"]})
-    assert out == ("stages:\n  one:\n    deps:\n      - notebooks/one.py\n      - cdpc/a.py\n      - cdpc/b\n"
-                   "      - data/x\n  two:\n    deps: *shared\n")
+    text = ("stages:\n  one:\n    deps: &shared\n      - notebooks/one.py\n      - cdpc   # all\n      - data/x\n"
+            "  two:\n    deps: *shared\n  my-three:\n    deps:\n      - cdpc/c.py\nplots:\n  - cdpc/x.csv: {}\n")
+    out = code_deps.rewrite(text, {"one": ["cdpc/a.py", "cdpc/b"], "two": ["cdpc/a.py", "cdpc/b"]})
+    assert out == ("stages:\n  one:\n    deps: &shared\n      - notebooks/one.py\n      - cdpc/a.py\n      - cdpc/b\n"
+                   "      - data/x\n  two:\n    deps: *shared\n  my-three:\n    deps:\n      - cdpc/c.py\n"
+                   "plots:\n  - cdpc/x.csv: {}\n")
+    with pytest.raises(ValueError, match="no cdpc dep line to replace in stages \\['four'\\]"):
+        code_deps.rewrite(text, {"four": ["cdpc/a.py"]})
+
+
+def test_a_relative_import_in_a_package_init_is_followed(tmp_path):
+    for name, text in {"__init__.py": "", "pkg/__init__.py": "from .sub import x\n", "pkg/sub.py": "x = 1\n"}.items():
+        (tmp_path / "cdpc" / name).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / "cdpc" / name).write_text(text)
+    closure = code_deps.import_closure({"cdpc.pkg"}, tmp_path)
+    assert tmp_path / "cdpc" / "pkg" / "sub.py" in closure
+
+
+def test_the_library_holds_python_files_only():
+    """A directory dep hashes every file in it; the closure sees .py files only."""
+    others = [p for p in (ROOT / "cdpc").rglob("*") if p.is_file() and p.suffix != ".py" and "__pycache__" not in p.parts]
+    assert others == []

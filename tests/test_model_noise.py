@@ -85,7 +85,7 @@ def test_ranges_are_each_dimensions_spread_over_real_states():
     assert torch.equal(state_ranges(PaddedEpisodes(Episodes())), torch.tensor([5.0, 6.0]))
 
 
-def test_alphas_are_checked_with_their_rule(raw=None):
+def test_alphas_are_checked_with_their_rule():
     raw = config.load_raw(ROOT / "params.yaml")
     raw["model_noise"]["alphas"] = [0.0, 1.5]
     with pytest.raises(config.ParamsError, match=r"model_noise.alphas = \[0.0, 1.5\].*numbers in \[0, 1\]"):
@@ -117,6 +117,24 @@ def test_a_matrix_axis_must_come_from_params(tmp_path):
         "cmd": "python -m cdpc.stage model_noise ${item.task}/${item.alpha}"}}}))
     with pytest.raises(stage.StageError, match=r"matrix axis 'alpha' = \[0.0, 0.1\].*as \$\{section.key\}"):
         stage.pipeline_stage(tmp_path, "model_noise")
+
+
+@pytest.mark.parametrize("matrix, cmd, params, expected", [
+    ({"seed": "${study.seeds}", "task": "${study.tasks}"}, "${item.task}/${item.seed}", [],
+     r"its cmd must be 'python -m cdpc.stage x \$\{item.seed\}/\$\{item.task\}'"),
+    ({"task": "${study.tasks}", "alpha": "${model_noise.alphas}"}, "${item.task}/${item.alpha}", ["other.alpha"],
+     r"\['alpha'\] name both a matrix axis and a params key"),
+    ({"task": "${study.tasks}", "alpha": "${model_noise.planner}"}, "${item.task}/${item.alpha}", [],
+     r"params key 'model_noise.planner' = 'random_shooting': expected a list or a mapping"),
+    ({"task": "${study.tasks}", "alpha": "${model_noise.nothing}"}, "${item.task}/${item.alpha}", [],
+     r"params key 'model_noise.nothing', which params.yaml has not"),
+])
+def test_a_matrix_stage_is_checked_against_its_cmd_and_params(tmp_path, matrix, cmd, params, expected):
+    (tmp_path / "dvc.yaml").write_text(yaml.safe_dump({"stages": {"x": {
+        "matrix": matrix, "cmd": f"python -m cdpc.stage x {cmd}", "params": params}}}, sort_keys=False))
+    with pytest.raises(stage.StageError, match=expected):
+        spec = stage.pipeline_stage(tmp_path, "x")
+        spec.items(config.load(ROOT / "params.yaml"))
 
 
 def test_table3_runs_end_to_end_on_the_evaluation_episodes(smoke_pipeline):
