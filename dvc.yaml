@@ -1243,6 +1243,58 @@ stages:
             cache: false
             persist: true
 
+  episode_video:      # App. E: CDPC's evaluation episode 0 in the target beside its decoded source states
+    foreach: ${study.tasks}
+    do:
+      cmd: python -m cdpc.stage episode_video ${key}
+      meta: {default_minutes: 0.3}   # rough wall time, default profile (stage.check_inputs)
+      deps:
+        - notebooks/episode_video.py
+        - cdpc/__init__.py
+        - cdpc/config.py
+        - cdpc/data
+        - cdpc/envs
+        - cdpc/evaluate.py
+        - cdpc/experts.py
+        - cdpc/imagination.py
+        - cdpc/io.py
+        - cdpc/methods.py
+        - cdpc/models
+        - cdpc/mpc.py
+        - cdpc/paths.py
+        - cdpc/plots.py
+        - cdpc/protocol.py
+        - cdpc/results.py
+        - cdpc/returns.py
+        - cdpc/rollouts.py
+        - cdpc/sb3_resume.py
+        - cdpc/stage.py
+        - cdpc/study.py
+        - cdpc/threads.py
+        - cdpc/video.py
+        - data/tasks/${key}
+        - data/cdpc/${key}/seed${study.seeds[0]}/models
+        - data/cdpc/${key}/seed${study.seeds[0]}/decoder_cdpc
+        - metrics/cdpc/${key}/seed${study.seeds[0]}/evaluate_returns.csv   # the episode's return, checked
+      params:
+        - study.seeds
+        - mpc
+        - evaluation
+        - decoder.gamma
+        - data.max_episode_steps
+      outs:
+        - data/notebooks/episode_video/${key}.ipynb:
+            persist: true
+        - figures/video/${key}.gif:
+            cache: false
+            persist: true
+        - figures/video/${key}_strip.png:
+            cache: false
+            persist: true
+        - figures/video/${key}_strip.pdf:
+            cache: false
+            persist: true
+
   claims:             # the study's headline: each claim of the paper, holds / does not hold / not tested
     cmd: python -m cdpc.stage claims
     meta: {default_minutes: 0.3}   # rough wall time, default profile (stage.check_inputs)
