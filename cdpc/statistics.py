@@ -54,3 +54,30 @@ def seed_t_interval(differences: np.ndarray) -> tuple[float, float, float]:
 
 
 CROSSED_NOTE = "95% crossed bootstrap over seeds and initial states"
+
+
+# ------------------------------------------------------------------ learning curves on a common axis
+# Methods train for different budgets in different units (decoder steps, DCC's steps, PPO's
+# timesteps), so a curve is read against the share of its own budget, 0 to 1.
+
+BUDGET_GRID = np.linspace(0.0, 1.0, 11)
+
+
+def curve_on_budget(iterations: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """A curve's values at BUDGET_GRID: checkpoints at iterations / the last one, linearly interpolated."""
+    iterations, values = np.asarray(iterations, dtype=np.float64), np.asarray(values, dtype=np.float64)
+    if iterations.ndim != 1 or len(iterations) < 2 or iterations.shape != values.shape or iterations[-1] <= 0:
+        raise ValueError(f"a curve needs two or more checkpoints up to a positive budget, got {iterations}")
+    return np.interp(BUDGET_GRID, iterations / iterations[-1], values)
+
+
+def curve_speed(iterations: np.ndarray, values: np.ndarray) -> float:
+    """The mean value over the budget (the area under the curve on the common axis): higher is faster."""
+    return float(np.trapezoid(curve_on_budget(iterations, values), BUDGET_GRID))
+
+
+def curve_instability(iterations: np.ndarray, values: np.ndarray) -> float:
+    """The mean absolute change between neighbouring grid points over the second half of the budget:
+    lower is more stable (a curve that has settled moves little)."""
+    late = curve_on_budget(iterations, values)[BUDGET_GRID >= 0.5]
+    return float(np.abs(np.diff(late)).mean())

@@ -54,7 +54,8 @@ from cdpc import config, methods, plots, results
 from cdpc.io import write_json, write_text
 from cdpc.paths import output_root, project_root
 from cdpc.results import StageResults
-from cdpc.statistics import BOOTSTRAP_REPS, BOOTSTRAP_SEED, CROSSED_NOTE, crossed_bootstrap, seed_t_interval
+from cdpc.statistics import (BOOTSTRAP_REPS, BOOTSTRAP_SEED, CROSSED_NOTE, crossed_bootstrap, curve_instability,
+                             curve_speed, seed_t_interval)
 from cdpc.study import TaskFiles
 
 config.validate_study(tasks, seeds)
@@ -129,9 +130,6 @@ TASK_CLAIMS = [
          kind="better", others=["naive_cdpc"]),
 ]
 NOT_TESTED = [
-    dict(id="faster_stable_decoder_curves", where="§1, Fig. 6",
-         paper="faster and more stable learning curves in training the state decoder than the other CDRL methods",
-         needs="a curve statistic on a common axis (issue 14)"),
     dict(id="dataset_size", where="Fig. 5, Fig. 16",
          paper="greater efficiency ... across various dataset sizes", needs="a |D_tar| sweep (issue 14, Fig. 5)"),
     dict(id="expert_share", where="§6.2, Fig. 9",
@@ -231,6 +229,56 @@ paired = pd.DataFrame(paired)
 display(paired.round(3))
 
 # %% [markdown]
+# ## The decoder curves (Fig. 6): faster and more stable?
+#
+# Each decoder's curve is the planner's validation return with each checkpoint of it, over its
+# own training budget (CDPC's decoder steps, DCC's and CMD's steps, CAT-TR's PPO timesteps).
+# On the common axis of the budget's share, 0 to 1 (`cdpc.statistics`), *faster* is the mean
+# return over the whole budget (the area under the curve) and *more stable* is the mean
+# absolute change between neighbouring tenths of the budget over its second half. The claim
+# holds against a method when CDPC − X has a 95% t-interval over seeds above 0 for speed and
+# below 0 for instability (one curve a seed, so the interval is over seeds).
+
+# %%
+CURVE_RIVALS = ["mpc_dcc", "mpc_cmd", "mpc_cat_tr"]
+CURVE_CLAIM = dict(claim="faster_stable_decoder_curves", where="§1, Fig. 6",
+                   paper="faster and more stable learning curves in training the state decoder than the other CDRL "
+                         "methods")
+
+
+def curve_statistics(completed: list[StageResults]) -> pd.DataFrame:
+    """speed and instability of every method's decoder curve, one row per (method, seed)."""
+    curves = pd.concat([r.read_curve().assign(seed=r.seed) for r in completed if r.stage in results.CURVES])
+    return pd.DataFrame([{"method": method, "seed": seed,
+                          "speed": curve_speed(group["iteration"], group["return_mean"]),
+                          "instability": curve_instability(group["iteration"], group["return_mean"])}
+                         for (method, seed), group in curves.groupby(["method", "seed"], sort=False)])
+
+
+curve_rows = []
+for task in tasks:
+    statistics = curve_statistics(completed_results(task)).set_index(["method", "seed"])
+    found = {m for m, _ in statistics.index}
+    if not {"cdpc", *CURVE_RIVALS} <= found:
+        curve_rows.append(dict(CURVE_CLAIM, task=task, comparison="—", verdict="not tested",
+                               evidence=f"a curve of {sorted({'cdpc', *CURVE_RIVALS} - found)} did not run for every seed"))
+        continue
+    parts, passed = [], []
+    for other in CURVE_RIVALS:
+        speed = seed_t_interval((statistics.loc["cdpc", "speed"] - statistics.loc[other, "speed"]).loc[seeds].to_numpy())
+        unstable = seed_t_interval((statistics.loc["cdpc", "instability"]
+                                    - statistics.loc[other, "instability"]).loc[seeds].to_numpy())
+        passed.append(speed[1] > 0 and unstable[2] < 0)
+        parts.append(f"− {methods.METHODS[other].label}: speed {speed[0]:+.3g} [{speed[1]:+.3g}, {speed[2]:+.3g}], "
+                     f"instability {unstable[0]:+.3g} [{unstable[1]:+.3g}, {unstable[2]:+.3g}]")
+    verdict = "not tested" if len(seeds) < 2 else "holds" if all(passed) else "does not hold"
+    curve_rows.append(dict(CURVE_CLAIM, task=task, verdict=verdict,
+                           comparison="speed CDPC − X > 0 and instability CDPC − X < 0 for X in " + ", ".join(CURVE_RIVALS),
+                           evidence=f"curve CDPC ({len(seeds)} seeds, validation return on the budget's share) "
+                                    + "; ".join(parts)))
+display(pd.DataFrame(curve_rows)[["task", "verdict", "evidence"]])
+
+# %% [markdown]
 # The paired differences of final return, as a figure: CDPC minus each method, right of 0 in
 # CDPC's favour.
 
@@ -238,6 +286,8 @@ display(paired.round(3))
 fig_dir = out_root / "figures" / "claims"
 fig_dir.mkdir(parents=True, exist_ok=True)
 for task in tasks:
+    if paired.empty:  # no method stage has run for every seed yet
+        break
     rows = paired[(paired["task"] == task) & (paired["kind"] != "accuracy")].drop_duplicates("other")
     if rows.empty:
         continue
@@ -288,7 +338,7 @@ display(pd.DataFrame(noise_rows)[["task", "verdict", "evidence"]])
 # %%
 untested = [dict(claim=c["id"], task="—", where=c["where"], paper=c["paper"], comparison="—",
                  evidence=f"needs {c['needs']}", verdict="not tested") for c in NOT_TESTED]
-table = pd.DataFrame(gridworld_rows + task_rows + noise_rows + untested)[
+table = pd.DataFrame(gridworld_rows + task_rows + curve_rows + noise_rows + untested)[
     ["claim", "task", "where", "paper", "comparison", "evidence", "verdict"]]
 # the readable table (README, figures/claims/claims.md); claims.csv keeps every column
 markdown = table[["claim", "task", "where", "verdict", "evidence"]].to_markdown(index=False)

@@ -36,3 +36,15 @@ def test_the_t_interval_needs_two_seeds():
     assert np.isnan(seed_t_interval(np.array([0.3]))[1])
     mean, low, high = seed_t_interval(np.array([0.1, 0.2, 0.3]))
     assert mean == pytest.approx(0.2) and low < mean < high
+
+
+def test_curves_are_read_on_the_share_of_their_budget():
+    from cdpc.statistics import curve_instability, curve_speed
+
+    # the same curve at two budgets in other units: the same speed and instability
+    assert curve_speed([0, 50, 100], [0.0, 1.0, 1.0]) == pytest.approx(0.75)
+    assert curve_speed([0, 5000, 10000], [0.0, 1.0, 1.0]) == pytest.approx(0.75)
+    assert curve_instability([0, 50, 100], [0.0, 1.0, 1.0]) == 0.0  # settled by half the budget
+    assert curve_instability([0, 1, 2, 3, 4], [0, 1, 0, 1, 0]) == pytest.approx(0.32)
+    with pytest.raises(ValueError, match="two or more checkpoints"):
+        curve_speed([0], [1.0])
