@@ -524,9 +524,11 @@ def _execute_notebook(source: str, executed: str, parameters: str, cwd: str) -> 
     import papermill
 
     try:
-        # log_output streams the cells' output (progress bars included) to this terminal.
+        # log_output streams the cells' output (progress bars included) to this terminal. Once every
+        # cell has run, nothing is left for the kernel to do: stopping it at once, instead of waiting
+        # for its interpreter to wind down (torch loaded), saves 1-3 s a stage.
         papermill.execute_notebook(source, executed, parameters=yaml.safe_load(Path(parameters).read_text()),
-                                   kernel_name=KERNEL, cwd=cwd, log_output=True)
+                                   kernel_name=KERNEL, cwd=cwd, log_output=True, shutdown_kernel="immediate")
     except papermill.PapermillExecutionError:
         sys.exit(1)  # the error is in the executed notebook; the parent prints it
 
