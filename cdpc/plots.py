@@ -21,7 +21,7 @@ import pandas as pd
 from matplotlib.patches import FancyArrowPatch, Rectangle
 
 from cdpc.io import atomic_path
-from cdpc.methods import PALETTE, method_color, method_label, planner_method
+from cdpc.methods import PALETTE, decoders, method_color, method_label, planner_method
 
 OUTCOME_COLORS = {
     "true correspondence": "#009E73",
@@ -636,7 +636,7 @@ def plot_candidate_ranking(summary: pd.DataFrame, title: str, note: str) -> plt.
             ax.plot(r["mean"], row, "o", color=color, ms=5)
         ax.axvline(0.5 if metric == "preference_accuracy" else 0.0, color="#444444", ls=":", lw=1)
         ax.set_xlabel(label, fontsize="small")
-    axes[0].set_yticks(range(len(order)), [method_label(m) for m in order])
+    axes[0].set_yticks(range(len(order)), [decoders().get(m, m) for m in order])  # the decoders' names
     fig.suptitle(f"{title}\n{note}", fontsize="medium")
     fig.tight_layout()
     return fig
