@@ -30,6 +30,7 @@ HALFCHEETAH = {
     "preferences": {"n_pairs": 60, "n_heldout_pairs": 10},
     "decoder": {"dcc_form": "model"},  # the learned source model; reacher's repro test uses the simulator
     "sweeps": {name: {"tasks": ["halfcheetah-3legs"]} for name in ("planner_noise", "planner_init_std")},
+    "model_noise": {"tasks": ["halfcheetah-3legs"]},
 }
 
 

@@ -51,7 +51,8 @@ def claims(project) -> tuple[dict, pd.DataFrame]:
 
 def test_planted_differences_decide_the_verdicts(claims_project):
     """One run (a stage run costs ~15 s) with three planted cases of known verdict."""
-    states = np.arange(20)
+    returns = pd.read_csv(claims_project / "metrics" / "cdpc" / TASK / "seed0" / "evaluate_returns.csv")
+    states = np.arange((returns["method"] == "cdpc").sum())  # the evaluation episodes the metrics hold
     # BC-top-X%: 1, 2 and 3 below CDPC on every state of every seed: CDPC beats them, exactly
     for gap, method in enumerate(("bc_top_10", "bc_top_20", "bc_top_50"), start=1):
         plant(claims_project, method, lambda seed, cdpc, gap=gap: cdpc - gap)
@@ -61,7 +62,7 @@ def test_planted_differences_decide_the_verdicts(claims_project):
     plant(claims_project, "sac_off_tr", lambda seed, cdpc: cdpc - (1.5 if seed < 2 else -1.5))
     # States: +5 on half the states, −4 on the others, alike for every seed (resampling seeds
     # within each state, as rliable's stratified bootstrap does, has zero width).
-    plant(claims_project, "sac_off_rm", lambda seed, cdpc: cdpc - np.where(states < 10, 5.0, -4.0))
+    plant(claims_project, "sac_off_rm", lambda seed, cdpc: cdpc - np.where(states < len(states) // 2, 5.0, -4.0))
     summary, table = claims(claims_project)
 
     beats_bc = f"beats_filtered_bc@{TASK}"

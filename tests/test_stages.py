@@ -29,10 +29,14 @@ CDPC_STAGES = ("models@reacher-3joints-0", "decoder@reacher-3joints-0-cdpc", "de
 SWEEP_STAGES = ("sweep_planner_noise@reacher-3joints-0-0.0", "sweep_planner_noise@reacher-3joints-0-0.1",
                 "sweep_planner_init_std@reacher-3joints-0-0.1")
 SWEEP_FIGURES = ("sweep_figures@planner_noise", "sweep_figures@planner_init_std")
+# Table 3's conditions, the candidate ranking and App. E's episode: they plan too
+PLANNING_ANALYSES = ("model_noise@reacher-3joints-0-0.0", "model_noise@reacher-3joints-0-0.1",
+                     "candidate_ranking@reacher-3joints-0", "episode_video@reacher-3joints")
+ANALYSIS_FIGURES = ("model_noise_table", "candidate_ranking_figure@reacher-3joints")
 # the stages that read the planner's params (mpc): CDPC's evaluation, every baseline with a
-# state decoder and the sweeps' conditions (the figures read only their outputs)
+# state decoder, the sweeps' conditions and the analyses that plan (the figures read only their outputs)
 PLANNER_STAGES = ("evaluate@reacher-3joints-0", "dcc@reacher-3joints-0", "cmd@reacher-3joints-0",
-                  "cat_tr@reacher-3joints-0", *SWEEP_STAGES)
+                  "cat_tr@reacher-3joints-0", *SWEEP_STAGES, *PLANNING_ANALYSES)
 
 
 def _parameters_cell(notebook: str) -> dict:
@@ -108,7 +112,8 @@ def _stale_stages(project) -> set[str]:
 def test_dvc_repro_is_incremental(smoke_pipeline, tmp_path):
     """repro runs every stage; a second repro does nothing; a param makes only its readers stale."""
     first = smoke_pipeline.repro_log
-    for name in (*CORE_STAGES, *CDPC_STAGES, *SWEEP_STAGES, *SWEEP_FIGURES, "claims", "morphologies"):
+    for name in (*CORE_STAGES, *CDPC_STAGES, *SWEEP_STAGES, *SWEEP_FIGURES, *PLANNING_ANALYSES, *ANALYSIS_FIGURES,
+                 "claims", "morphologies"):
         assert f"Running stage '{name}'" in first, name
     built = smoke_pipeline.root
     for fig in ("fig6_decoder_performance", "fig6_decoder_performance_all", "fig7_without_preferences",
@@ -161,7 +166,8 @@ def test_dvc_repro_is_incremental(smoke_pipeline, tmp_path):
     assert _stale_stages(project) == {"task_inputs@reacher-3joints"}
     dvc(project, "repro", "task_inputs@reacher-3joints")
     # the figures read only those stages' outputs: they rerun after them
-    assert _stale_stages(project) == (set(CDPC_STAGES) - {"cdpc_figures@reacher-3joints"}) | set(SWEEP_STAGES)
+    assert _stale_stages(project) == ((set(CDPC_STAGES) - {"cdpc_figures@reacher-3joints"}) | set(SWEEP_STAGES)
+                                      | set(PLANNING_ANALYSES))
     assert "zero_dcc_loss_decoders" in dvc(project, "metrics", "show")
     assert "preferences.flip_ratio" in dvc(project, "params", "diff")
 
