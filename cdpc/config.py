@@ -114,8 +114,9 @@ def shares() -> Rule:
 
 
 def noise_scales() -> Rule:
-    return Rule((list,), "a non-empty list of distinct numbers in [0, 1]",
-                lambda v: bool(v) and all(_is_number(x) and 0 <= x <= 1 for x in v) and len(set(v)) == len(v))
+    # Table 3 pairs every noise level with no noise: 0 must be among them
+    return Rule((list,), "a list of distinct numbers in [0, 1] that holds 0 (every alpha is paired with 0)",
+                lambda v: all(_is_number(x) and 0 <= x <= 1 for x in v) and len(set(v)) == len(v) and 0 in v)
 
 
 def one_of(*choices: str) -> Rule:

@@ -48,9 +48,6 @@ from cdpc.study import ModelNoiseFiles, TaskFiles
 
 settings = config.validate_section("model_noise", model_noise)
 config.validate_study(settings.tasks, settings.seeds)
-if 0 not in settings.alphas:
-    raise config.ParamsError(f"model_noise.alphas = {settings.alphas} is not allowed here: Table 3 pairs every α "
-                             "with α = 0, so the list must hold 0")
 zero = next(alpha for alpha in settings.alphas if alpha == 0)  # as params.yaml writes it (0 or 0.0): its file's name
 root = project_root()
 files = ModelNoiseFiles(root)

@@ -90,6 +90,9 @@ def test_alphas_are_checked_with_their_rule():
     raw["model_noise"]["alphas"] = [0.0, 1.5]
     with pytest.raises(config.ParamsError, match=r"model_noise.alphas = \[0.0, 1.5\].*numbers in \[0, 1\]"):
         config.parse(raw)
+    raw["model_noise"]["alphas"] = [0.05, 0.1]  # no 0 to pair with: refused before any run
+    with pytest.raises(config.ParamsError, match=r"model_noise.alphas = \[0.05, 0.1\].*that holds 0"):
+        config.parse(raw)
     raw["model_noise"]["alphas"], raw["model_noise"]["seeds"] = [0.0], [7]
     with pytest.raises(config.ParamsError, match=r"model_noise.seeds = \[7\] is not allowed: \[7\] not in study.seeds"):
         config.parse(raw)
