@@ -52,7 +52,7 @@ from cdpc.protocol import Protocol
 from cdpc.study import ModelNoiseFiles
 from cdpc.threads import available_cores, torch_threads
 
-config.validate_parts(model_noise={"alphas": [alpha], "planner": planner})
+config.validate_parts(model_noise={"alphas": sorted({0.0, alpha}), "planner": planner})  # α, with the 0 it is paired with
 protocol = Protocol.from_parameters(task, seed, mpc=mpc, evaluation=evaluation, gamma=gamma,
                                     max_episode_steps=max_episode_steps)
 decoder = StateDecoder.load(protocol.files.decoder(seed, "cdpc") / "decoder.pt")
