@@ -530,6 +530,20 @@ def plot_method_intervals(summary: pd.DataFrame, title: str, xlabel: str,
 # A sweep's planners are the CDPC decoder in each planner: their rows in the other figures.
 
 
+def _finish_task_panels(fig: plt.Figure, axes, tasks: list[str], title: str, note: str) -> plt.Figure:
+    """One panel per task in a row: each named by its task (one panel: the task in the title),
+    the note under the title, the legend beside the last panel."""
+    if len(tasks) == 1:
+        _titled(axes[0, 0], f"{tasks[0]}: {title}", note)
+    else:
+        for ax, task in zip(axes[0], tasks):
+            ax.set_title(task, fontsize="medium")
+        fig.suptitle(f"{title}\n{note}", fontsize="medium")
+    axes[0, -1].legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.02, 1.0))
+    fig.tight_layout()
+    return fig
+
+
 def sweep_note(seeds: int, episodes: int) -> str:
     """What a sweep figure's points and bands are, for its note under the title."""
     if seeds * episodes == 1:
@@ -562,15 +576,7 @@ def plot_sweep(summary: pd.DataFrame, key: str, title: str, note: str, current: 
         ax.set_xticks(range(len(values)), [f"{v:g}" for v in values])
         ax.set_xlabel(f"{key} (the values tried)")
         ax.set_ylabel("average validation return")
-        if len(tasks) > 1:
-            ax.set_title(task, fontsize="medium")
-    if len(tasks) == 1:
-        _titled(axes[0, 0], f"{tasks[0]}: {title}", note)
-    else:
-        fig.suptitle(f"{title}\n{note}", fontsize="medium")
-    axes[0, -1].legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.02, 1.0))
-    fig.tight_layout()
-    return fig
+    return _finish_task_panels(fig, axes, tasks, title, note)
 
 
 # ------------------------------------------------------------------ Table 3: a noisy dynamics model
@@ -599,15 +605,7 @@ def plot_model_noise(summary: pd.DataFrame, reference: pd.DataFrame, title: str,
         ax.set_xticks(range(len(alphas)), [f"{alpha:g}" for alpha in alphas])
         ax.set_xlabel("α: noise std / the dimension's range in D_tar")
         ax.set_ylabel("final true return")
-        if len(tasks) > 1:
-            ax.set_title(task, fontsize="medium")
-    if len(tasks) == 1:
-        _titled(axes[0, 0], f"{tasks[0]}: {title}", note)
-    else:
-        fig.suptitle(f"{title}\n{note}", fontsize="medium")
-    axes[0, -1].legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.02, 1.0))
-    fig.tight_layout()
-    return fig
+    return _finish_task_panels(fig, axes, tasks, title, note)
 
 
 # ------------------------------------------------------------------ the decoder on what the planner asks

@@ -150,8 +150,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--write", action="store_true", help="rewrite the stages whose code deps differ")
     args = parser.parse_args(argv)
-    expected = {name: expected_code_deps(body) for name, body in stages().items()}
-    wrong = {name: deps for name, deps in expected.items() if declared_code_deps(stages()[name]) != deps}
+    bodies = stages()
+    expected = {name: expected_code_deps(body) for name, body in bodies.items()}
+    wrong = {name: deps for name, deps in expected.items() if declared_code_deps(bodies[name]) != deps}
     if not wrong:
         print("every stage's code deps are its import closure")
         return 0
