@@ -1042,6 +1042,604 @@ stages:
 
   # ---- Table 3 (App. F.1, params `model_noise`): CDPC planning through a noisy dynamics model, on the
   # evaluation episodes. A condition (task, seed, alpha) is one stage item and one file.
+  # ---- data sweeps (params data_sweeps; docs/extending.md): each value recollects D_tar, and
+  # every stage of the sweep reruns on it. A block per stage and sweep, as DVC's matrix cannot
+  # take a sweep's values from its name; each body is the first sweep's (a YAML merge key).
+  expert_share_data_target:   # its D_tar and labels, the key set to the value (the task's copy of the target expert)
+    matrix:
+      sweep: [expert_share]
+      value: ${data_sweeps.expert_share.values}
+      task: ${data_sweeps.expert_share.tasks}
+    <<: &condition_data_target
+      cmd: python -m cdpc.stage data_target ${item.task} --condition ${item.sweep}/${item.value}
+      deps:
+        - notebooks/target_data.py
+        - cdpc/__init__.py
+        - cdpc/config.py
+        - cdpc/data
+        - cdpc/envs/__init__.py
+        - cdpc/envs/families.py
+        - cdpc/envs/morphology.py
+        - cdpc/envs/mujoco_envs.py
+        - cdpc/envs/mujoco_pairs.py
+        - cdpc/envs/pairs.py
+        - cdpc/envs/robosuite_envs.py
+        - cdpc/envs/robosuite_pairs.py
+        - cdpc/envs/robosuite_rewards.py
+        - cdpc/envs/source_rewards.py
+        - cdpc/experts.py
+        - cdpc/io.py
+        - cdpc/methods.py
+        - cdpc/paths.py
+        - cdpc/plots.py
+        - cdpc/rollouts.py
+        - cdpc/sb3_resume.py
+        - cdpc/stage.py
+        - cdpc/study.py
+        - cdpc/threads.py
+        - data/tasks/${item.task}/target_expert.zip
+      params:
+        - data.seed
+        - data.transitions
+        - data.expert_ratio
+        - data.max_episode_steps
+        - preferences
+        - data_sweeps.${item.sweep}.key
+      outs:
+        - data/conditions/${item.sweep}/${item.value}/tasks/${item.task}/target:
+            persist: true
+        - data/notebooks/conditions/${item.sweep}/${item.value}/data_target/${item.task}.ipynb:
+            persist: true
+      metrics:
+        - metrics/conditions/${item.sweep}/${item.value}/data/${item.task}.json:
+            cache: false
+            persist: true
+
+  expert_share_models:   # as models@, on the condition's D_tar
+    matrix:
+      sweep: [expert_share]
+      value: ${data_sweeps.expert_share.values}
+      task: ${data_sweeps.expert_share.tasks}
+      seed: ${data_sweeps.expert_share.seeds}
+    <<: &condition_models
+      cmd: python -m cdpc.stage models ${item.task}/${item.seed} --condition ${item.sweep}/${item.value}
+      deps:
+        - notebooks/target_models.py
+        - cdpc/__init__.py
+        - cdpc/config.py
+        - cdpc/data
+        - cdpc/envs/__init__.py
+        - cdpc/envs/families.py
+        - cdpc/envs/morphology.py
+        - cdpc/envs/mujoco_envs.py
+        - cdpc/envs/mujoco_pairs.py
+        - cdpc/envs/pairs.py
+        - cdpc/envs/robosuite_envs.py
+        - cdpc/envs/robosuite_pairs.py
+        - cdpc/envs/robosuite_rewards.py
+        - cdpc/envs/source_rewards.py
+        - cdpc/io.py
+        - cdpc/methods.py
+        - cdpc/models
+        - cdpc/paths.py
+        - cdpc/plots.py
+        - cdpc/stage.py
+        - cdpc/study.py
+        - cdpc/threads.py
+        - data/tasks/${item.task}/source_expert.zip
+        - data/tasks/${item.task}/target_expert.zip
+        - data/tasks/${item.task}/source
+        - data/conditions/${item.sweep}/${item.value}/tasks/${item.task}/target
+      params:
+        - target_models
+        - decoder.dcc_form
+      outs:
+        - data/conditions/${item.sweep}/${item.value}/cdpc/${item.task}/seed${item.seed}/models:
+            persist: true
+        - data/notebooks/conditions/${item.sweep}/${item.value}/models/${item.task}/${item.seed}.ipynb:
+            persist: true
+      metrics:
+        - metrics/conditions/${item.sweep}/${item.value}/cdpc/${item.task}/seed${item.seed}/models.json:
+            cache: false
+            persist: true
+
+  expert_share_decoder:   # the CDPC decoder (the ablation is the main study's)
+    matrix:
+      sweep: [expert_share]
+      value: ${data_sweeps.expert_share.values}
+      task: ${data_sweeps.expert_share.tasks}
+      seed: ${data_sweeps.expert_share.seeds}
+      variant: [cdpc]
+    <<: &condition_decoder
+      cmd: python -m cdpc.stage decoder ${item.task}/${item.seed}/${item.variant} --condition ${item.sweep}/${item.value}
+      deps:
+        - notebooks/decoder.py
+        - cdpc/__init__.py
+        - cdpc/config.py
+        - cdpc/data
+        - cdpc/decoder_training.py
+        - cdpc/envs
+        - cdpc/evaluate.py
+        - cdpc/experts.py
+        - cdpc/io.py
+        - cdpc/losses.py
+        - cdpc/methods.py
+        - cdpc/models
+        - cdpc/paths.py
+        - cdpc/plots.py
+        - cdpc/resume.py
+        - cdpc/returns.py
+        - cdpc/rollouts.py
+        - cdpc/sb3_resume.py
+        - cdpc/stage.py
+        - cdpc/study.py
+        - cdpc/threads.py
+        - data/tasks/${item.task}/source_expert.zip
+        - data/tasks/${item.task}/target_expert.zip
+        - data/tasks/${item.task}/source
+        - data/conditions/${item.sweep}/${item.value}/tasks/${item.task}/target
+        - data/conditions/${item.sweep}/${item.value}/cdpc/${item.task}/seed${item.seed}/models
+      params:
+        - decoder
+      outs:
+        - data/conditions/${item.sweep}/${item.value}/cdpc/${item.task}/seed${item.seed}/decoder_${item.variant}:   # persist: resumes
+            persist: true
+        - data/notebooks/conditions/${item.sweep}/${item.value}/decoder/${item.task}/${item.seed}/${item.variant}.ipynb:
+            persist: true
+      metrics:
+        - metrics/conditions/${item.sweep}/${item.value}/cdpc/${item.task}/seed${item.seed}/decoder_${item.variant}.json:
+            cache: false
+            persist: true
+
+  expert_share_evaluate:   # CDPC, its untrained decoder and the references; its decoder curve
+    matrix:
+      sweep: [expert_share]
+      value: ${data_sweeps.expert_share.values}
+      task: ${data_sweeps.expert_share.tasks}
+      seed: ${data_sweeps.expert_share.seeds}
+    <<: &condition_evaluate
+      cmd: python -m cdpc.stage evaluate ${item.task}/${item.seed} --condition ${item.sweep}/${item.value}
+      deps:
+        - notebooks/evaluate.py
+        - cdpc/__init__.py
+        - cdpc/config.py
+        - cdpc/data
+        - cdpc/decoder_training.py
+        - cdpc/envs
+        - cdpc/evaluate.py
+        - cdpc/experts.py
+        - cdpc/imagination.py
+        - cdpc/io.py
+        - cdpc/losses.py
+        - cdpc/methods.py
+        - cdpc/models
+        - cdpc/mpc.py
+        - cdpc/paths.py
+        - cdpc/plots.py
+        - cdpc/protocol.py
+        - cdpc/results.py
+        - cdpc/resume.py
+        - cdpc/returns.py
+        - cdpc/rollouts.py
+        - cdpc/sb3_resume.py
+        - cdpc/stage.py
+        - cdpc/study.py
+        - cdpc/threads.py
+        - data/tasks/${item.task}/source_expert.zip
+        - data/tasks/${item.task}/target_expert.zip
+        - data/tasks/${item.task}/source
+        - data/conditions/${item.sweep}/${item.value}/tasks/${item.task}/target
+        - data/conditions/${item.sweep}/${item.value}/cdpc/${item.task}/seed${item.seed}/models
+        - data/conditions/${item.sweep}/${item.value}/cdpc/${item.task}/seed${item.seed}/decoder_cdpc
+      params:
+        - decoder.gamma
+        - data.max_episode_steps
+        - mpc
+        - evaluation
+      outs:
+        - data/notebooks/conditions/${item.sweep}/${item.value}/evaluate/${item.task}/${item.seed}.ipynb:
+            persist: true
+      metrics:
+        - metrics/conditions/${item.sweep}/${item.value}/cdpc/${item.task}/seed${item.seed}/evaluate.json:
+            cache: false
+            persist: true
+        - metrics/conditions/${item.sweep}/${item.value}/cdpc/${item.task}/seed${item.seed}/evaluate_returns.csv:
+            cache: false
+            persist: true
+        - metrics/conditions/${item.sweep}/${item.value}/cdpc/${item.task}/seed${item.seed}/evaluate_curve.csv:
+            cache: false
+            persist: true
+
+  label_flips_data_target:
+    matrix:
+      sweep: [label_flips]
+      value: ${data_sweeps.label_flips.values}
+      task: ${data_sweeps.label_flips.tasks}
+    <<: *condition_data_target
+
+  label_flips_models:
+    matrix:
+      sweep: [label_flips]
+      value: ${data_sweeps.label_flips.values}
+      task: ${data_sweeps.label_flips.tasks}
+      seed: ${data_sweeps.label_flips.seeds}
+    <<: *condition_models
+
+  label_flips_decoder:
+    matrix:
+      sweep: [label_flips]
+      value: ${data_sweeps.label_flips.values}
+      task: ${data_sweeps.label_flips.tasks}
+      seed: ${data_sweeps.label_flips.seeds}
+      variant: [cdpc]
+    <<: *condition_decoder
+
+  label_flips_evaluate:
+    matrix:
+      sweep: [label_flips]
+      value: ${data_sweeps.label_flips.values}
+      task: ${data_sweeps.label_flips.tasks}
+      seed: ${data_sweeps.label_flips.seeds}
+    <<: *condition_evaluate
+
+  target_size_data_target:
+    matrix:
+      sweep: [target_size]
+      value: ${data_sweeps.target_size.values}
+      task: ${data_sweeps.target_size.tasks}
+    <<: *condition_data_target
+
+  target_size_models:
+    matrix:
+      sweep: [target_size]
+      value: ${data_sweeps.target_size.values}
+      task: ${data_sweeps.target_size.tasks}
+      seed: ${data_sweeps.target_size.seeds}
+    <<: *condition_models
+
+  target_size_decoder:
+    matrix:
+      sweep: [target_size]
+      value: ${data_sweeps.target_size.values}
+      task: ${data_sweeps.target_size.tasks}
+      seed: ${data_sweeps.target_size.seeds}
+      variant: [cdpc]
+    <<: *condition_decoder
+
+  target_size_evaluate:
+    matrix:
+      sweep: [target_size]
+      value: ${data_sweeps.target_size.values}
+      task: ${data_sweeps.target_size.tasks}
+      seed: ${data_sweeps.target_size.seeds}
+    <<: *condition_evaluate
+
+  target_size_baselines:   # BC-top-X%, SAC-Off-RM
+    matrix:
+      sweep: [target_size]
+      value: ${data_sweeps.target_size.values}
+      task: ${data_sweeps.target_size.tasks}
+      seed: ${data_sweeps.target_size.seeds}
+    <<: &condition_baselines
+      cmd: python -m cdpc.stage baselines ${item.task}/${item.seed} --condition ${item.sweep}/${item.value}
+      deps:
+        - notebooks/baselines.py
+        - cdpc/__init__.py
+        - cdpc/baselines/__init__.py
+        - cdpc/baselines/bc_top.py
+        - cdpc/baselines/offline_sac.py
+        - cdpc/baselines/reward_model.py
+        - cdpc/config.py
+        - cdpc/data
+        - cdpc/envs/__init__.py
+        - cdpc/envs/families.py
+        - cdpc/envs/morphology.py
+        - cdpc/envs/mujoco_envs.py
+        - cdpc/envs/mujoco_pairs.py
+        - cdpc/envs/pairs.py
+        - cdpc/envs/robosuite_envs.py
+        - cdpc/envs/robosuite_pairs.py
+        - cdpc/envs/robosuite_rewards.py
+        - cdpc/envs/source_rewards.py
+        - cdpc/evaluate.py
+        - cdpc/experts.py
+        - cdpc/io.py
+        - cdpc/losses.py
+        - cdpc/methods.py
+        - cdpc/models
+        - cdpc/paths.py
+        - cdpc/plots.py
+        - cdpc/results.py
+        - cdpc/returns.py
+        - cdpc/rollouts.py
+        - cdpc/sb3_resume.py
+        - cdpc/stage.py
+        - cdpc/study.py
+        - cdpc/threads.py
+        - data/tasks/${item.task}/source_expert.zip
+        - data/tasks/${item.task}/target_expert.zip
+        - data/tasks/${item.task}/source
+        - data/conditions/${item.sweep}/${item.value}/tasks/${item.task}/target
+      params:
+        - baselines
+        - experts.sac
+        - evaluation.episodes
+        - data.max_episode_steps
+      outs:
+        - data/conditions/${item.sweep}/${item.value}/cdpc/${item.task}/seed${item.seed}/baselines:
+            persist: true
+        - data/notebooks/conditions/${item.sweep}/${item.value}/baselines/${item.task}/${item.seed}.ipynb:
+            persist: true
+      metrics:
+        - metrics/conditions/${item.sweep}/${item.value}/cdpc/${item.task}/seed${item.seed}/baselines.json:
+            cache: false
+            persist: true
+        - metrics/conditions/${item.sweep}/${item.value}/cdpc/${item.task}/seed${item.seed}/baselines_returns.csv:
+            cache: false
+            persist: true
+
+  target_size_sac_off_tr:   # SAC-Off-TR (privileged)
+    matrix:
+      sweep: [target_size]
+      value: ${data_sweeps.target_size.values}
+      task: ${data_sweeps.target_size.tasks}
+      seed: ${data_sweeps.target_size.seeds}
+    <<: &condition_sac_off_tr
+      cmd: python -m cdpc.stage sac_off_tr ${item.task}/${item.seed} --condition ${item.sweep}/${item.value}
+      deps:
+        - notebooks/sac_off_tr.py
+        - cdpc/__init__.py
+        - cdpc/baselines/__init__.py
+        - cdpc/baselines/offline_sac.py
+        - cdpc/baselines/reward_model.py
+        - cdpc/baselines/sac_off_tr.py
+        - cdpc/config.py
+        - cdpc/data
+        - cdpc/envs/__init__.py
+        - cdpc/envs/families.py
+        - cdpc/envs/morphology.py
+        - cdpc/envs/mujoco_envs.py
+        - cdpc/envs/mujoco_pairs.py
+        - cdpc/envs/pairs.py
+        - cdpc/envs/robosuite_envs.py
+        - cdpc/envs/robosuite_pairs.py
+        - cdpc/envs/robosuite_rewards.py
+        - cdpc/envs/source_rewards.py
+        - cdpc/evaluate.py
+        - cdpc/experts.py
+        - cdpc/io.py
+        - cdpc/losses.py
+        - cdpc/methods.py
+        - cdpc/models
+        - cdpc/paths.py
+        - cdpc/results.py
+        - cdpc/returns.py
+        - cdpc/rollouts.py
+        - cdpc/sb3_resume.py
+        - cdpc/stage.py
+        - cdpc/study.py
+        - cdpc/threads.py
+        - data/tasks/${item.task}/source_expert.zip
+        - data/tasks/${item.task}/target_expert.zip
+        - data/tasks/${item.task}/source
+        - data/conditions/${item.sweep}/${item.value}/tasks/${item.task}/target
+      params:
+        - baselines.sac_gradient_steps
+        - experts.sac
+        - evaluation.episodes
+        - data.max_episode_steps
+      outs:
+        - data/conditions/${item.sweep}/${item.value}/cdpc/${item.task}/seed${item.seed}/sac_off_tr:
+            persist: true
+        - data/notebooks/conditions/${item.sweep}/${item.value}/sac_off_tr/${item.task}/${item.seed}.ipynb:
+            persist: true
+      metrics:
+        - metrics/conditions/${item.sweep}/${item.value}/cdpc/${item.task}/seed${item.seed}/sac_off_tr.json:
+            cache: false
+            persist: true
+        - metrics/conditions/${item.sweep}/${item.value}/cdpc/${item.task}/seed${item.seed}/sac_off_tr_returns.csv:
+            cache: false
+            persist: true
+
+  target_size_dcc:   # DCC
+    matrix:
+      sweep: [target_size]
+      value: ${data_sweeps.target_size.values}
+      task: ${data_sweeps.target_size.tasks}
+      seed: ${data_sweeps.target_size.seeds}
+    <<: &condition_dcc
+      cmd: python -m cdpc.stage dcc ${item.task}/${item.seed} --condition ${item.sweep}/${item.value}
+      deps:
+        - notebooks/correspondence.py
+        - cdpc/__init__.py
+        - cdpc/baselines/__init__.py
+        - cdpc/baselines/cmd.py
+        - cdpc/baselines/correspondence.py
+        - cdpc/baselines/dcc.py
+        - cdpc/baselines/offline_sac.py
+        - cdpc/baselines/reward_model.py
+        - cdpc/config.py
+        - cdpc/data
+        - cdpc/envs/__init__.py
+        - cdpc/envs/families.py
+        - cdpc/envs/morphology.py
+        - cdpc/envs/mujoco_envs.py
+        - cdpc/envs/mujoco_pairs.py
+        - cdpc/envs/pairs.py
+        - cdpc/envs/robosuite_envs.py
+        - cdpc/envs/robosuite_pairs.py
+        - cdpc/envs/robosuite_rewards.py
+        - cdpc/envs/source_rewards.py
+        - cdpc/evaluate.py
+        - cdpc/experts.py
+        - cdpc/imagination.py
+        - cdpc/io.py
+        - cdpc/losses.py
+        - cdpc/methods.py
+        - cdpc/models
+        - cdpc/mpc.py
+        - cdpc/paths.py
+        - cdpc/plots.py
+        - cdpc/protocol.py
+        - cdpc/results.py
+        - cdpc/resume.py
+        - cdpc/returns.py
+        - cdpc/rollouts.py
+        - cdpc/sb3_resume.py
+        - cdpc/stage.py
+        - cdpc/study.py
+        - cdpc/threads.py
+        - data/tasks/${item.task}/source_expert.zip
+        - data/tasks/${item.task}/target_expert.zip
+        - data/tasks/${item.task}/source
+        - data/conditions/${item.sweep}/${item.value}/tasks/${item.task}/target
+        - data/conditions/${item.sweep}/${item.value}/cdpc/${item.task}/seed${item.seed}/models
+      params:
+        - dcc
+        - mpc
+        - evaluation
+        - decoder.gamma
+        - data.max_episode_steps
+      outs:
+        - data/conditions/${item.sweep}/${item.value}/cdpc/${item.task}/seed${item.seed}/dcc:   # persist: resumes
+            persist: true
+        - data/notebooks/conditions/${item.sweep}/${item.value}/dcc/${item.task}/${item.seed}.ipynb:
+            persist: true
+      metrics:
+        - metrics/conditions/${item.sweep}/${item.value}/cdpc/${item.task}/seed${item.seed}/dcc.json:
+            cache: false
+            persist: true
+        - metrics/conditions/${item.sweep}/${item.value}/cdpc/${item.task}/seed${item.seed}/dcc_returns.csv:
+            cache: false
+            persist: true
+        - metrics/conditions/${item.sweep}/${item.value}/cdpc/${item.task}/seed${item.seed}/dcc_curve.csv:
+            cache: false
+            persist: true
+
+  target_size_cmd:   # CMD
+    matrix:
+      sweep: [target_size]
+      value: ${data_sweeps.target_size.values}
+      task: ${data_sweeps.target_size.tasks}
+      seed: ${data_sweeps.target_size.seeds}
+    <<: &condition_cmd
+      cmd: python -m cdpc.stage cmd ${item.task}/${item.seed} --condition ${item.sweep}/${item.value}
+      deps:
+        - notebooks/correspondence.py
+        - cdpc/__init__.py
+        - cdpc/baselines/__init__.py
+        - cdpc/baselines/cmd.py
+        - cdpc/baselines/correspondence.py
+        - cdpc/baselines/dcc.py
+        - cdpc/baselines/offline_sac.py
+        - cdpc/baselines/reward_model.py
+        - cdpc/config.py
+        - cdpc/data
+        - cdpc/envs/__init__.py
+        - cdpc/envs/families.py
+        - cdpc/envs/morphology.py
+        - cdpc/envs/mujoco_envs.py
+        - cdpc/envs/mujoco_pairs.py
+        - cdpc/envs/pairs.py
+        - cdpc/envs/robosuite_envs.py
+        - cdpc/envs/robosuite_pairs.py
+        - cdpc/envs/robosuite_rewards.py
+        - cdpc/envs/source_rewards.py
+        - cdpc/evaluate.py
+        - cdpc/experts.py
+        - cdpc/imagination.py
+        - cdpc/io.py
+        - cdpc/losses.py
+        - cdpc/methods.py
+        - cdpc/models
+        - cdpc/mpc.py
+        - cdpc/paths.py
+        - cdpc/plots.py
+        - cdpc/protocol.py
+        - cdpc/results.py
+        - cdpc/resume.py
+        - cdpc/returns.py
+        - cdpc/rollouts.py
+        - cdpc/sb3_resume.py
+        - cdpc/stage.py
+        - cdpc/study.py
+        - cdpc/threads.py
+        - data/tasks/${item.task}/source_expert.zip
+        - data/tasks/${item.task}/target_expert.zip
+        - data/tasks/${item.task}/source
+        - data/conditions/${item.sweep}/${item.value}/tasks/${item.task}/target
+        - data/conditions/${item.sweep}/${item.value}/cdpc/${item.task}/seed${item.seed}/models
+      params:
+        - cmd
+        - mpc
+        - evaluation
+        - decoder.gamma
+        - data.max_episode_steps
+      outs:
+        - data/conditions/${item.sweep}/${item.value}/cdpc/${item.task}/seed${item.seed}/cmd:   # persist: resumes
+            persist: true
+        - data/notebooks/conditions/${item.sweep}/${item.value}/cmd/${item.task}/${item.seed}.ipynb:
+            persist: true
+      metrics:
+        - metrics/conditions/${item.sweep}/${item.value}/cdpc/${item.task}/seed${item.seed}/cmd.json:
+            cache: false
+            persist: true
+        - metrics/conditions/${item.sweep}/${item.value}/cdpc/${item.task}/seed${item.seed}/cmd_returns.csv:
+            cache: false
+            persist: true
+        - metrics/conditions/${item.sweep}/${item.value}/cdpc/${item.task}/seed${item.seed}/cmd_curve.csv:
+            cache: false
+            persist: true
+
+  data_sweep_figure:  # Fig. 5, 9, 10: a data sweep over seeds, every method at each value, paired with CDPC
+    matrix:
+      sweep: ${data_sweeps}
+    cmd: python -m cdpc.stage data_sweep_figure ${item.sweep}
+    meta: {default_minutes: 0.3}   # rough wall time, default profile (stage.check_inputs)
+    deps:
+      - notebooks/data_sweep_figure.py
+      - cdpc/__init__.py
+      - cdpc/config.py
+      - cdpc/envs/__init__.py
+      - cdpc/envs/families.py
+      - cdpc/envs/morphology.py
+      - cdpc/envs/mujoco_envs.py
+      - cdpc/envs/mujoco_pairs.py
+      - cdpc/envs/pairs.py
+      - cdpc/envs/robosuite_envs.py
+      - cdpc/envs/robosuite_pairs.py
+      - cdpc/envs/robosuite_rewards.py
+      - cdpc/envs/source_rewards.py
+      - cdpc/io.py
+      - cdpc/methods.py
+      - cdpc/paths.py
+      - cdpc/plots.py
+      - cdpc/results.py
+      - cdpc/stage.py
+      - cdpc/statistics.py
+      - cdpc/study.py
+      - metrics/conditions/${item.sweep}
+      - metrics/cdpc         # the main study's runs: params.yaml's own value, and CAT-TR
+    params:
+      - data_sweeps
+      - data.transitions       # the main study's value of each key a data sweep may vary
+      - data.expert_ratio
+      - preferences.flip_ratio
+      - preferences.n_pairs
+    outs:
+      - data/notebooks/data_sweep_figure/${item.sweep}.ipynb:
+          persist: true
+      - figures/data_sweeps/${item.sweep}:
+          cache: false
+          persist: true
+    metrics:
+      - metrics/data_sweeps/${item.sweep}.json:
+          cache: false
+          persist: true
+      - metrics/data_sweeps/${item.sweep}.csv:
+          cache: false
+          persist: true
+
   model_noise:
     matrix:
       task: ${model_noise.tasks}
@@ -1324,6 +1922,7 @@ stages:
       - metrics/gridworld.json
       - metrics/gridworld_runs.csv
       - metrics/model_noise.json   # Table 3, paired with SAC-Off-TR
+      - metrics/data_sweeps        # Fig. 5, 9, 10: every method at each value of D_tar's size, alpha and beta
     params:
       - study.tasks
       - study.seeds

@@ -189,3 +189,25 @@ sweeps:               # one planner key varied on VALIDATION episodes (stages sw
     tasks: [reacher-3joints]
     seeds: [0, 1, 2]
     episodes: 10
+
+data_sweeps:          # D_tar recollected with one key changed, every stage of `methods` rerun on it (stages
+                      # <name>_<stage>@<name>-VALUE-TASK-SEED, data_sweep_figure@<name>). params.yaml's own value is
+                      # the main study's runs (same seeds, same evaluation episodes): the values leave it out.
+  target_size:        # Fig. 5: |D_tar| (the expert share, labels and training budgets as above)
+    key: data.transitions
+    values: [10000, 25000, 200000]
+    methods: [evaluate, baselines, sac_off_tr, dcc, cmd]
+    tasks: [reacher-3joints]
+    seeds: [0, 1, 2]
+  expert_share:       # Fig. 9: alpha, the share of target-expert trajectories in D_tar
+    key: data.expert_ratio
+    values: [0.0, 0.1, 0.5]
+    methods: [evaluate]
+    tasks: [reacher-3joints]
+    seeds: [0, 1, 2]
+  label_flips:        # Fig. 10: beta, the share of flipped preference labels
+    key: preferences.flip_ratio
+    values: [0.1, 0.2, 0.5]
+    methods: [evaluate]
+    tasks: [reacher-3joints]
+    seeds: [0, 1, 2]

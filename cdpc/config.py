@@ -462,6 +462,31 @@ class ModelNoiseParams:
     seeds: list = param(random_seeds(), "learning seeds whose models and CDPC decoder it plans with, of study.seeds")
 
 
+# A data sweep recollects D_tar (and its labels) with one of these keys changed, then retrains
+# on it: |D_tar| (Fig. 5), the expert share alpha (Fig. 9), the flipped labels beta (Fig. 10),
+# the number of labelled pairs.
+DATA_SWEEP_KEYS = ("data.transitions", "data.expert_ratio", "preferences.flip_ratio", "preferences.n_pairs")
+# The method stages a data sweep may run at each value, besides D_tar's, the models' and the
+# CDPC decoder's (CAT-TR learns online, without D_tar: its runs of the main study stand for every value)
+DATA_SWEEP_METHODS = ("evaluate", "baselines", "sac_off_tr", "dcc", "cmd")
+
+
+@dataclass(frozen=True)
+class DataSweepParams:
+    """One data sweep: D_tar recollected with one key set to each of its values, every method retrained on it."""
+
+    key: str = param(one_of(*DATA_SWEEP_KEYS), "the dotted params key it varies; params.yaml's own value is the "
+                                                "main study's runs, so the values leave it out")
+    values: list = param(numbers(), "the values it tries, each allowed by the key's own rule; each is one "
+                                    "condition: its own D_tar, models and decoder")
+    methods: list = param(names_from(DATA_SWEEP_METHODS), "the method stages run at each value (evaluate: CDPC and "
+                                                          "its references, which every sweep needs), each with its "
+                                                          "block in dvc.yaml")
+    tasks: list = param(names_from(PAIR_NAMES), "tasks it runs on, of study.tasks (it reuses their experts and "
+                                                "source data)")
+    seeds: list = param(random_seeds(), "learning seeds at each value, of study.seeds (paired with the main study's)")
+
+
 def section_summary(section) -> str:
     """The first line of a section's description: a dataclass's docstring, a NamedEntries' doc."""
     return (section.doc if isinstance(section, NamedEntries) else section.__doc__).splitlines()[0]
@@ -481,6 +506,8 @@ class NamedEntries:
 
 SWEEPS = NamedEntries(SweepParams, "Sweeps on validation episodes (stages sweep_<name>@TASK-SEED-VALUE, "
                                    "sweep_figures@<name>): each a planner key and its values")
+DATA_SWEEPS = NamedEntries(DataSweepParams, "Sweeps of D_tar (stages <name>_<stage>@<name>-VALUE-TASK-SEED, "
+                                            "data_sweep_figure@<name>): each a data key and its values")
 _ENTRY_NAME = re.compile(r"[a-z][a-z0-9_]*")
 
 
@@ -503,6 +530,7 @@ class Params:
     naive_cdpc: NaiveParams
     model_noise: ModelNoiseParams
     sweeps: dict  # name -> SweepParams
+    data_sweeps: dict  # name -> DataSweepParams
 
 
 SECTIONS: dict[str, type | NamedEntries] = {
@@ -523,6 +551,7 @@ SECTIONS: dict[str, type | NamedEntries] = {
     "naive_cdpc": NaiveParams,
     "model_noise": ModelNoiseParams,
     "sweeps": SWEEPS,
+    "data_sweeps": DATA_SWEEPS,
 }
 
 
@@ -738,6 +767,48 @@ def _check_sweeps(params: Params, source: str) -> None:
         _check_trained(sweep, where, params, source)
         for value in sweep.values:
             sweep_condition(params.mpc, sweep.key, value, sweep.methods, where, source)
+    for name, sweep in params.data_sweeps.items():
+        where = f"data_sweeps.{name}"
+        _check_trained(sweep, where, params, source)
+        if "evaluate" not in sweep.methods:
+            raise ParamsError(f"{source}: {where}.methods = {sweep.methods!r} is not allowed: it needs evaluate "
+                              "(CDPC and the references every data sweep's figure draws)")
+        for value in sweep.values:
+            _condition(params, name, value, source)
+
+
+def _condition(params: Params, name: str, value: Any, source: str) -> Params:
+    """Params at one value of data sweep `name`: its key set, the study cut to its tasks and seeds."""
+    sweep, where = params.data_sweeps[name], f"data_sweeps.{name}"
+    section, key = sweep.key.split(".")
+    rule = _rule(SECTIONS[section], key)
+    if not _type_ok(value, rule.types) or not rule.check(value):
+        raise ParamsError(f"{source}: {where}.values has {value!r}, which {sweep.key} does not allow: "
+                          f"expected {rule.expected}")
+    if value == value_of(params, sweep.key):
+        raise ParamsError(f"{source}: {where}.values has {value!r}, params.yaml's own {sweep.key}: the main "
+                          "study's runs are that condition (its figure reads them); leave it out")
+    study = dataclasses.replace(params.study, tasks={t: params.study.tasks[t] for t in sweep.tasks},
+                                seeds=list(sweep.seeds))
+    condition = dataclasses.replace(params, study=study,
+                                    **{section: dataclasses.replace(getattr(params, section), **{key: value})})
+    _check_pair_counts(condition, f"{source}: {where} at {sweep.key} = {value!r}")
+    return condition
+
+
+def data_condition(params: Params, condition: str) -> Params:
+    """Params under a data condition "SWEEP/VALUE" (the runner's --condition): see `_condition`."""
+    from cdpc.study import condition_name
+
+    name, _, text = condition.partition("/")
+    if name not in params.data_sweeps:
+        raise ParamsError(f"condition {condition!r}: no data sweep {name!r}; data_sweeps: "
+                          f"{', '.join(params.data_sweeps) or '(none)'}")
+    values = params.data_sweeps[name].values
+    value = next((v for v in values if condition_name(v) == text), None)
+    if value is None:
+        raise ParamsError(f"condition {condition!r}: data_sweeps.{name}.values = {values!r} has no {text!r}")
+    return _condition(params, name, value, "params.yaml")
 
 
 def _check_top_level(raw: Any, source: str) -> dict:
@@ -880,6 +951,17 @@ def check_sweep_stages(params: Params, pipeline: Any, source: str) -> None:
         if name not in declared:
             raise ParamsError(f"{source}: sweeps.{name} has no stage sweep_{name} in dvc.yaml{_suggest(name, declared)}; "
                               "a sweep needs its block there (docs/extending.md)")
+    for name, sweep in params.data_sweeps.items():
+        missing = [block for block in data_sweep_stages(name, sweep) if block not in stages]
+        if missing:
+            raise ParamsError(f"{source}: data_sweeps.{name} has no stage {missing[0]} in dvc.yaml; a data sweep "
+                              f"needs one block per stage ({', '.join(data_sweep_stages(name, sweep))}: "
+                              "docs/extending.md)")
+
+
+def data_sweep_stages(name: str, sweep: DataSweepParams) -> list[str]:
+    """The dvc.yaml blocks of data sweep `name`: D_tar, the models, the CDPC decoder, each of its methods."""
+    return [f"{name}_{stage}" for stage in ("data_target", "models", "decoder", *sweep.methods)]
 
 
 def section_dict(params: Params, section: str) -> dict:

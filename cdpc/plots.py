@@ -638,3 +638,54 @@ def plot_candidate_ranking(summary: pd.DataFrame, title: str, note: str) -> plt.
     fig.suptitle(f"{title}\n{note}", fontsize="medium")
     fig.tight_layout()
     return fig
+
+
+# ------------------------------------------------------------------ data sweeps (Fig. 5, 9, 10)
+
+def plot_data_sweep(summary: pd.DataFrame, curves: pd.DataFrame, references: pd.DataFrame, title: str,
+                    key_label: str, value_name: str, note: str, curve_note: str, current) -> plt.Figure:
+    """Each method's final return against a D_tar key (left), and CDPC's decoder curve at each value (right).
+
+    summary: value, method, mean, low, high (a line per method, in their order; CDPC's interval a
+    band, the others' bars, set apart a little so that none hides another); curves: value,
+    iteration, return_mean (CDPC's validation curve, mean over seeds); references: method, mean,
+    low, high of methods that do not learn from D_tar (a level and its band). The values sit
+    evenly spaced; `current` (params.yaml's, the main study's runs) is marked.
+    """
+    values = sorted(summary["value"].unique())
+    position = {value: index for index, value in enumerate(values)}
+    fig, (left, right) = plt.subplots(1, 2, figsize=(12.0, 4.0), gridspec_kw={"width_ratios": [1.3, 1]})
+    others = [m for m in dict.fromkeys(summary["method"]) if m != "cdpc"]
+    for method, rows in summary.groupby("method", sort=False):
+        rows = rows.sort_values("value")
+        color = method_color(method, "#777777")
+        if method == "cdpc":
+            x = rows["value"].map(position)
+            left.plot(x, rows["mean"], marker="o", ms=5, lw=2.2, color=color, label=method_label(method), zorder=3)
+            left.fill_between(x, rows["low"], rows["high"], color=color, alpha=0.18, lw=0)
+        else:
+            x = rows["value"].map(position) + 0.28 * ((others.index(method) + 0.5) / len(others) - 0.5)
+            left.errorbar(x, rows["mean"], yerr=[rows["mean"] - rows["low"], rows["high"] - rows["mean"]],
+                          marker="o", ms=3, lw=1.0, elinewidth=0.8, capsize=1.5, color=color,
+                          label=method_label(method))
+    for level in references.itertuples():
+        color = method_color(level.method, "#777777")
+        left.axhline(level.mean, color=color, ls="--", lw=1.2, label=f"{method_label(level.method)} (no D_tar)")
+        left.axhspan(level.low, level.high, color=color, alpha=0.08, lw=0)
+    left.set_xticks(range(len(values)), [f"{value:g}" + ("\n(main study)" if value == current else "")
+                                         for value in values])
+    left.set_xlabel(key_label)
+    left.set_ylabel("final true target return")
+    left.set_title(f"final return\n{note}", fontsize="small")
+    left.legend(fontsize="x-small", loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    shades = plt.cm.viridis(np.linspace(0.0, 0.9, len(values)))
+    for shade, value in zip(shades, values):
+        rows = curves[curves["value"] == value].sort_values("iteration")
+        right.plot(rows["iteration"], rows["return_mean"], color=shade, lw=1.5, label=f"{value:g}")
+    right.set_xlabel("decoder training iterations")
+    right.set_ylabel("average validation return")
+    right.set_title(f"CDPC's decoder curve at each {value_name}\n{curve_note}", fontsize="small")
+    right.legend(title=value_name, fontsize="x-small", title_fontsize="x-small", loc="lower right")
+    fig.suptitle(title, fontsize="medium")
+    fig.tight_layout()
+    return fig

@@ -84,10 +84,10 @@ def restrict(raw: dict, tasks: list[str] | None = None, seeds: list[int] | None 
                 experts[steps] = {env: n for env, n in experts[steps].items() if env in needed}
     if seeds:
         study["seeds"] = list(seeds)
-    # A sweep (and the model-noise runs) plans with the models the study trains: it keeps the
-    # tasks and seeds of the cut it names, and one that names none of them runs on the cut's first.
-    sweeps = out.get("sweeps") if isinstance(out.get("sweeps"), dict) else {}
-    for sweep in [*sweeps.values(), out.get("model_noise")]:
+    # A sweep (and the model-noise runs, and a data sweep) runs on the tasks and seeds the study
+    # trains: it keeps those of the cut it names, and one that names none of them runs on the cut's first.
+    named = [entry for name in ("sweeps", "data_sweeps") if isinstance(out.get(name), dict) for entry in out[name].values()]
+    for sweep in [*named, out.get("model_noise")]:
         for axis, kept in (("tasks", tasks and list(study["tasks"])), ("seeds", seeds and study["seeds"])):
             if kept and isinstance(sweep, dict) and isinstance(sweep.get(axis), list):
                 sweep[axis] = [x for x in sweep[axis] if x in kept] or kept[:1]

@@ -54,18 +54,18 @@ class Protocol:
 
     @classmethod
     def from_parameters(cls, task: str, seed: int, *, mpc, evaluation, gamma: float,
-                        max_episode_steps: int = 0) -> "Protocol":
+                        max_episode_steps: int = 0, condition: str = "") -> "Protocol":
         """The protocol of a notebook's parameters cell, every value checked before anything loads.
 
         mpc, evaluation: the sections as the cell writes them (dicts, checked whole), or already
         checked (a sweep's planner condition, a part of `evaluation`). A bad value raises
-        config.ParamsError naming its key.
+        config.ParamsError naming its key. condition: a data sweep's (cdpc.study.TaskFiles).
         """
         planner = config.validate_section("mpc", mpc) if isinstance(mpc, dict) else mpc
         evaluation = config.validate_section("evaluation", evaluation) if isinstance(evaluation, dict) else evaluation
         config.validate_parts(decoder={"gamma": gamma}, data={"max_episode_steps": max_episode_steps})
         config.validate_run(task, seed)
-        return cls(TaskFiles(project_root(), task), seed, planner=planner, evaluation=evaluation, gamma=gamma,
+        return cls(TaskFiles(project_root(), task, condition), seed, planner=planner, evaluation=evaluation, gamma=gamma,
                    max_episode_steps=max_episode_steps)
 
     def agent(self, decoder, planner: str = "random_shooting") -> CrossDomainMPC:

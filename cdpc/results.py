@@ -108,3 +108,22 @@ class StageResults:
 
     def read_curve(self) -> pd.DataFrame | None:
         return pd.read_csv(self.curve_path) if self.curve_path else None
+
+
+def returns_matrix(files: TaskFiles, seeds: list[int], stage: str, method: str) -> pd.DataFrame:
+    """`method`'s final returns [seeds, evaluation episodes] from `stage`'s files, rows in `seeds`' order.
+
+    Every method of a task runs the same evaluation episodes, so two such matrices pair cell by
+    cell (cdpc.statistics); the episodes must be the same for every seed.
+    """
+    rows = {}
+    for seed in seeds:
+        table = StageResults(files, seed, stage).read_returns()
+        table = table[table["method"] == method]
+        if table.empty:
+            raise ValueError(f"{StageResults(files, seed, stage).returns_path}: no returns of method {method!r}")
+        rows[seed] = table.set_index("episode")["return"]
+    matrix = pd.DataFrame(rows).T
+    if matrix.isna().any().any():
+        raise ValueError(f"{files.task}, stage {stage}: the seeds ran different evaluation episodes")
+    return matrix

@@ -4,6 +4,7 @@
     python -m cdpc.stage expert_target Reacher-3joints-v0     # a foreach stage: one item
     python -m cdpc.stage decoder reacher-3joints/0/cdpc       # a matrix stage: task/seed[/variant]
     python -m cdpc.stage sweep_planner planner_noise/reacher-3joints/0/0.05   # sweep/task/seed/value
+    python -m cdpc.stage models reacher-3joints/0 --condition expert_share/0.5  # a data sweep's condition
 
 This is the `cmd` of every notebook stage in dvc.yaml. It validates the whole of
 params.yaml before anything runs (a typo fails in a second), converts the jupytext source
@@ -76,7 +77,7 @@ def _expert_parameters(role: str) -> Callable[[config.Params, str | None], dict]
 
 def _target_data_parameters(params: config.Params, env: str | None) -> dict:
     data = config.section_dict(params, "data")
-    return {"env": env, "seed": data["seed"], "transitions": data["transitions"], "expert_ratio": data["expert_ratio"],
+    return {"env": env, "task": "", "condition": "", "seed": data["seed"], "transitions": data["transitions"], "expert_ratio": data["expert_ratio"],
             "max_episode_steps": data["max_episode_steps"], "preferences": config.section_dict(params, "preferences")}
 
 
@@ -112,42 +113,47 @@ def _split_run(item: str) -> dict:
 
 
 def _models_parameters(params: config.Params, item: str | None) -> dict:
-    return {**_split_run(item), "target_models": config.section_dict(params, "target_models"),
+    return {**_split_run(item), "condition": "", "target_models": config.section_dict(params, "target_models"),
             "dcc_form": params.decoder.dcc_form}
 
 
 def _decoder_parameters(params: config.Params, item: str | None) -> dict:
-    return {**_split_run(item), "decoder": config.section_dict(params, "decoder")}
+    return {**_split_run(item), "condition": "", "decoder": config.section_dict(params, "decoder")}
 
 
-def _evaluate_parameters(params: config.Params, item: str | None) -> dict:
+def _planner_parameters(params: config.Params, item: str | None) -> dict:
     return {**_split_run(item), "gamma": params.decoder.gamma, "mpc": config.section_dict(params, "mpc"),
             "evaluation": config.section_dict(params, "evaluation"),
             "max_episode_steps": params.data.max_episode_steps}
 
 
+def _evaluate_parameters(params: config.Params, item: str | None) -> dict:
+    # with_ablations: the no-L_pref decoder and the other planners, which a data condition leaves out
+    return {**_planner_parameters(params, item), "condition": "", "with_ablations": True}
+
+
 def _baseline_parameters(params: config.Params, item: str | None) -> dict:
-    return {**_split_run(item), "baselines": config.section_dict(params, "baselines"),
+    return {**_split_run(item), "condition": "", "baselines": config.section_dict(params, "baselines"),
             "sac": dataclasses.asdict(params.experts.sac), "episodes": params.evaluation.episodes,
             "max_episode_steps": params.data.max_episode_steps}
 
 
 def _sac_off_tr_parameters(params: config.Params, item: str | None) -> dict:
-    return {**_split_run(item), "gradient_steps": params.baselines.sac_gradient_steps,
+    return {**_split_run(item), "condition": "", "gradient_steps": params.baselines.sac_gradient_steps,
             "sac": dataclasses.asdict(params.experts.sac), "episodes": params.evaluation.episodes,
             "max_episode_steps": params.data.max_episode_steps}
 
 
 def _correspondence_parameters(method: str) -> Callable[[config.Params, str | None], dict]:
     def parameters(params: config.Params, item: str | None) -> dict:
-        return {**_evaluate_parameters(params, item), "method": method,
+        return {**_planner_parameters(params, item), "condition": "", "method": method,
                 "settings": config.section_dict(params, method)}
 
     return parameters
 
 
 def _cat_parameters(params: config.Params, item: str | None) -> dict:
-    return {**_evaluate_parameters(params, item), "cat_tr": config.section_dict(params, "cat_tr")}
+    return {**_planner_parameters(params, item), "cat_tr": config.section_dict(params, "cat_tr")}
 
 
 def _naive_parameters(params: config.Params, item: str | None) -> dict:
@@ -212,8 +218,38 @@ STAGES: dict[str, Stage] = {
 }
 
 
+CONDITIONED = ("data_target", "models", "decoder", *config.DATA_SWEEP_METHODS)
+"""The stages a data sweep runs under each of its conditions (`--condition SWEEP/VALUE`)."""
+
+
 class StageError(RuntimeError):
     pass
+
+
+def condition_run(name: str, stage: Stage, params: config.Params, condition: str) -> tuple[config.Params, Callable]:
+    """Stage `name` under a data condition: its params (the sweep's key set, its tasks and seeds) and
+    its parameters function under the condition. Its D_tar stage runs per task."""
+    if name not in CONDITIONED:
+        raise StageError(f"stage {name!r} takes no --condition; those that do: {', '.join(CONDITIONED)}")
+    params = config.data_condition(params, condition)
+
+    def parameters(params: config.Params, item: str | None) -> dict:
+        if name == "data_target":  # the item is a task: D_tar of its target env
+            return {**stage.parameters(params, params.study.tasks[item]["target"]), "task": item,
+                    "condition": condition}
+        return {**stage.parameters(params, item), "condition": condition,
+                **({"with_ablations": False} if name == "evaluate" else {})}
+
+    return params, parameters
+
+
+def condition_items(name: str, stage: Stage, params: config.Params) -> list[str]:
+    """The items of a stage under a data condition (params from `condition_run`)."""
+    if name == "data_target":
+        return list(params.study.tasks)
+    if name == "decoder":  # the CDPC decoder alone: the ablation is the main study's
+        return [item for item in stage.items(params) if item.endswith("/cdpc")]
+    return stage.items(params)
 
 
 def _declared_value(params: config.Params, key: str):
@@ -221,6 +257,8 @@ def _declared_value(params: config.Params, key: str):
     value = params
     for part in key.split("."):
         value = getattr(value, part)
+    if isinstance(value, dict):  # a section of named entries (sweeps, data_sweeps)
+        return {name: dataclasses.asdict(v) if dataclasses.is_dataclass(v) else v for name, v in value.items()}
     return dataclasses.asdict(value) if dataclasses.is_dataclass(value) else value
 
 
@@ -319,10 +357,14 @@ outputs of failed resumable runs, expert checkpoints, stage wall times."""
 TIMES_FILE = WORK_DIR / "stage_times.csv"
 
 
-def dvc_address(name: str, item: str | None) -> str:
-    """The DVC name of stage `name` for `item`: DVC's own under `dvc repro` (it sets DVC_STAGE)."""
+def dvc_address(name: str, item: str | None, condition: str | None = None) -> str:
+    """The DVC name of stage `name` for `item`: DVC's own under `dvc repro` (it sets DVC_STAGE).
+    Under a data condition SWEEP/VALUE, the block SWEEP_NAME, whose matrix is sweep, value, then the item's."""
     if os.environ.get("DVC_STAGE"):
         return os.environ["DVC_STAGE"]
+    if condition:
+        sweep = condition.split("/")[0]
+        return f"{sweep}_{name}@{sweep}-{condition.split('/', 1)[1]}-{item.replace('/', '-')}"
     if item is not None and name in STAGES and STAGES[name].address:
         return STAGES[name].address(item)
     return name if item is None else f"{name}@{item.replace('/', '-')}"
@@ -348,7 +390,7 @@ class MissingInputError(StageError):
 SMOKE_HINT = "or `make smoke` for tiny inputs of every stage in minutes"
 
 
-def check_inputs(name: str, item: str | None = None, root: Path | None = None) -> None:
+def check_inputs(name: str, item: str | None = None, root: Path | None = None, condition: str | None = None) -> None:
     """Stop a notebook run by hand whose inputs are missing, in one line: the first missing
     input, the `dvc repro` target that makes it, its rough time on the default profile
     (dvc.yaml's `meta: default_minutes` of each stage still to run), and the smoke way.
@@ -362,7 +404,7 @@ def check_inputs(name: str, item: str | None = None, root: Path | None = None) -
     from dvc.scm import NoSCM
 
     root = project_root() if root is None else Path(root)
-    address = dvc_address(name, item)
+    address = dvc_address(name, item, condition)
     with Repo(str(root), scm=NoSCM(str(root)), uninitialized=True) as repo:
         try:
             (stage,) = repo.stage.collect(f"{root / 'dvc.yaml'}:{address}")
@@ -567,8 +609,10 @@ class _Interrupted(Exception):
         self.signum = signum
 
 
-def run(name: str, item: str | None = None, root: Path | None = None, profile: str | None = None) -> Path:
-    """Execute stage `name` (for `item`, if a foreach stage) in project `root`.
+def run(name: str, item: str | None = None, root: Path | None = None, profile: str | None = None,
+        condition: str | None = None) -> Path:
+    """Execute stage `name` (for `item`, if a foreach stage) in project `root`, under a data
+    `condition` SWEEP/VALUE if one is given (`condition_run`).
 
     Validates every parameter first, then guards the stage's outputs (GuardedOutputs): a
     failed, interrupted or killed run leaves the outputs of the last successful one.
@@ -577,19 +621,24 @@ def run(name: str, item: str | None = None, root: Path | None = None, profile: s
     root = Path(root) if root is not None else project_root()
     stage = stage_spec(name, root)
     params = config.load(root / "params.yaml", profile=profile)  # raises before any compute
+    parameters = stage.parameters
+    if condition:
+        params, parameters = condition_run(name, stage, params, condition)
     if stage.items is None and item is not None:
         raise StageError(f"stage {name!r} runs once; it takes no item (got {item!r})")
     if stage.items is not None:
-        allowed = stage.items(params)
+        allowed = condition_items(name, stage, params) if condition else stage.items(params)
         if item not in allowed:
-            raise StageError(f"stage {name!r} needs an item, one of: {', '.join(allowed)} (got {item!r})")
+            raise StageError(f"stage {name!r}{f' under condition {condition}' if condition else ''} needs an item, "
+                             f"one of: {', '.join(allowed)} (got {item!r})")
     _check_kernel()
-    address = dvc_address(name, item)
+    address = dvc_address(name, item, condition)
     outputs = GuardedOutputs(root, address, stage_outputs(root, address), stage.resumable)
 
     import jupytext
 
-    executed = root / EXECUTED_DIR / (f"{name}.ipynb" if item is None else f"{name}/{item}.ipynb")
+    folder = root / EXECUTED_DIR / ("conditions/" + condition if condition else "")
+    executed = folder / (f"{name}.ipynb" if item is None else f"{name}/{item}.ipynb")
     partial = executed.with_name(f".{executed.stem}.partial.ipynb")
     start = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix=f"cdpc-{name}-") as tmp:
@@ -599,10 +648,10 @@ def run(name: str, item: str | None = None, root: Path | None = None, profile: s
         notebook.metadata.setdefault("kernelspec", {"display_name": "Python (cdpc)", "language": "python",
                                                     "name": KERNEL})
         jupytext.write(notebook, source, fmt="ipynb")
-        parameters = Path(tmp) / "parameters.yaml"
-        parameters.write_text(yaml.safe_dump(stage.parameters(params, item)))
+        parameters_file = Path(tmp) / "parameters.yaml"
+        parameters_file.write_text(yaml.safe_dump(parameters(params, item)))
         child = [sys.executable, "-c", "import sys; from cdpc.stage import _execute_notebook; "
-                 "_execute_notebook(*sys.argv[1:])", str(source), str(partial), str(parameters), str(root)]
+                 "_execute_notebook(*sys.argv[1:])", str(source), str(partial), str(parameters_file), str(root)]
         print(f"$ papermill -k {KERNEL} {stage.notebook} {partial.relative_to(root)}  # {address}", flush=True)
 
         def interrupt(signum, frame):
@@ -648,8 +697,11 @@ def main(argv: list[str] | None = None) -> int:
                         help="the item of a foreach stage (an env key, a task, task/seed[/variant], "
                              "or sweep/task/seed/value)")
     parser.add_argument("--profile", default=None, help="apply profiles/<name>.yaml on top of params.yaml")
+    parser.add_argument("--condition", default=None,
+                        help="SWEEP/VALUE: run under that value of a data sweep (params data_sweeps)")
     args = parser.parse_args(argv)
-    return config.exit_code(lambda: run(args.stage, args.item, profile=args.profile), StageError)
+    return config.exit_code(lambda: run(args.stage, args.item, profile=args.profile, condition=args.condition),
+                            StageError)
 
 
 if __name__ == "__main__":

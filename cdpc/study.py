@@ -15,6 +15,11 @@
     figures/cdpc/<task>/                       Fig. 6, 7, 8, 12 and the planner comparison
     metrics/sweeps/<sweep>/<task>/seed<k>/<value>.json   one condition of a sweep (stage sweep_<sweep>@)
     metrics/sweeps/<sweep>.json, .csv          a sweep over seeds, and its figure figures/sweeps/<sweep>
+    data/conditions/<sweep>/<value>/           a data sweep's condition (params data_sweeps): its own D_tar
+        tasks/<task>/target/                       (beside data/tasks/<task>'s experts and source data)
+        cdpc/<task>/seed<k>/                       and all learned from it, as data/cdpc/ holds the main study's
+    metrics/conditions/<sweep>/<value>/        its metrics, as metrics/ holds the main study's
+    metrics/data_sweeps/<sweep>.json, .csv     a data sweep over seeds; its figures figures/data_sweeps/<sweep>/
 
 Every stage of a task reads its inputs from data/tasks/<task>, so its DVC deps are that
 task's files only: `dvc repro evaluate@reacher-3joints-0` trains that task's two experts and
@@ -42,18 +47,27 @@ from cdpc.paths import output_root
 
 @dataclass(frozen=True)
 class TaskFiles:
+    """A task's files; under a data `condition` ("SWEEP/VALUE", params data_sweeps), its own D_tar
+    and everything learned from it, beside the main study's experts and source data."""
+
     root: Path
     task: str
+    condition: str | None = None
 
     def __post_init__(self):
         if self.task not in PAIR_ENV_IDS:
             raise ValueError(f"unknown task {self.task!r}; known tasks: {', '.join(PAIR_ENV_IDS)}")
         object.__setattr__(self, "root", Path(self.root))
+        object.__setattr__(self, "condition", self.condition or None)  # a notebook's "" is the main study
 
     @property
     def outputs(self) -> "TaskFiles":
         """The same files where this process writes: the project in a stage, else its scratch/."""
-        return TaskFiles(output_root(self.root), self.task)
+        return TaskFiles(output_root(self.root), self.task, self.condition)
+
+    def _under_condition(self, top: str) -> Path:
+        """data/ or metrics/, or their conditions/SWEEP/VALUE/ folder under a data condition."""
+        return self.root / top / ("conditions/" + self.condition if self.condition else "")
 
     @property
     def source_env(self) -> str:
@@ -84,19 +98,24 @@ class TaskFiles:
         return self.inputs / "target_expert.zip"
 
     @property
+    def target_inputs(self) -> Path:
+        """D_tar and its labels: the task's copy, or a data condition's own (its stage <sweep>_data_target)."""
+        return (self._under_condition("data") / "tasks" / self.task if self.condition else self.inputs) / "target"
+
+    @property
     def target_dataset(self) -> Path:
-        return self.inputs / "target" / "episodes"
+        return self.target_inputs / "episodes"
 
     @property
     def preferences(self) -> Path:
-        return self.inputs / "target" / "preferences"
+        return self.target_inputs / "preferences"
 
     @property
     def source_dataset(self) -> Path:
         return self.inputs / "source" / "episodes"
 
     def run(self, seed: int) -> Path:
-        return self.root / "data" / "cdpc" / self.task / f"seed{seed}"
+        return self._under_condition("data") / "cdpc" / self.task / f"seed{seed}"
 
     def models(self, seed: int) -> Path:
         return self.run(seed) / "models"
@@ -105,8 +124,15 @@ class TaskFiles:
         return self.run(seed) / f"decoder_{variant}"
 
     def metrics(self, seed: int | None = None) -> Path:
-        folder = self.root / "metrics" / "cdpc" / self.task
+        folder = self._under_condition("metrics") / "cdpc" / self.task
         return folder if seed is None else folder / f"seed{seed}"
+
+    @property
+    def target_data_metrics(self) -> Path:
+        """What the D_tar stage reports: per target env, or per task under a data condition."""
+        if self.condition:
+            return self._under_condition("metrics") / "data" / f"{self.task}.json"
+        return self.root / "metrics" / "data" / f"{self.target_env}.json"
 
     def summary(self, suffix: str) -> Path:
         """The over-seeds summary, `suffix` ".json" or ".csv"."""
@@ -145,6 +171,31 @@ class SweepFiles:
     def figure(self) -> Path:
         """The figure's stem (plots.save adds .png and .pdf)."""
         return self.root / "figures" / "sweeps" / self.sweep
+
+
+@dataclass(frozen=True)
+class DataSweepFiles:
+    """Where a data sweep (params `data_sweeps.<sweep>`) is summarised: over seeds per value, and its figure.
+    Each value's runs are a TaskFiles under the condition `condition(value)`."""
+
+    root: Path
+    sweep: str
+
+    @property
+    def outputs(self) -> "DataSweepFiles":
+        """The same files where this process writes (see TaskFiles.outputs)."""
+        return DataSweepFiles(output_root(self.root), self.sweep)
+
+    def condition(self, value) -> str:
+        return f"{self.sweep}/{condition_name(value)}"
+
+    def summary(self, suffix: str) -> Path:
+        """The over-seeds summary, `suffix` ".json" or ".csv"."""
+        return self.root / "metrics" / "data_sweeps" / f"{self.sweep}{suffix}"
+
+    def figure(self, task: str) -> Path:
+        """The figure's stem (plots.save adds .png and .pdf)."""
+        return self.root / "figures" / "data_sweeps" / self.sweep / task
 
 
 @dataclass(frozen=True)

@@ -32,6 +32,7 @@
 # %% tags=["parameters"]
 task = "reacher-3joints"
 seed = 0
+condition = ""  # a data sweep's condition SWEEP/VALUE (its own D_tar, cdpc.study.TaskFiles); "": the main study
 baselines = {"bc_fractions": [0.1, 0.2, 0.5], "bc_iterations": 5000, "sac_gradient_steps": 10000,
              "reward_model_iterations": 2000, "reward_model_batch_pairs": 32}
 sac = {"batch_size": 128, "learning_rate": 0.0003, "net_arch": [256, 256], "buffer_size": 100000,
@@ -42,7 +43,7 @@ max_episode_steps = 0
 # %%
 from cdpc.stage import check_inputs
 
-check_inputs("baselines", f"{task}/{seed}")  # by hand: a missing input names the `dvc repro` target that makes it
+check_inputs("baselines", f"{task}/{seed}", condition=condition)  # by hand: a missing input names the `dvc repro` target that makes it
 
 # %%
 import numpy as np
@@ -63,7 +64,7 @@ settings = config.validate_section("baselines", baselines)
 sac_settings = config.validate_parts(experts={"sac": sac}, evaluation={"episodes": episodes},
                                      data={"max_episode_steps": max_episode_steps}).experts.sac
 config.validate_run(task, seed)
-files = TaskFiles(project_root(), task)
+files = TaskFiles(project_root(), task, condition)
 domains = pair(task)
 out = files.outputs.run(seed) / "baselines"
 out.mkdir(parents=True, exist_ok=True)

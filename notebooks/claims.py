@@ -130,13 +130,6 @@ TASK_CLAIMS = [
          kind="better", others=["naive_cdpc"]),
 ]
 NOT_TESTED = [
-    dict(id="dataset_size", where="Fig. 5, Fig. 16",
-         paper="greater efficiency ... across various dataset sizes", needs="a |D_tar| sweep (issue 14, Fig. 5)"),
-    dict(id="expert_share", where="§6.2, Fig. 9",
-         paper="CDPC is not very sensitive to the data quality", needs="an expert-share sweep α (issue 14, Fig. 9)"),
-    dict(id="flipped_labels", where="§6.2, Fig. 10",
-         paper="CDPC still can learn successfully when ... preference labels are scrambled",
-         needs="a label-flip sweep β (issue 14, Fig. 10)"),
     dict(id="domain_similarity", where="§6.2, Fig. 11",
          paper="reliably achieve cross-domain transfer despite the slight decrease ... with the number of joints",
          needs="reacher-4/5/6joints in study.tasks (issue 14, Fig. 11)"),
@@ -333,12 +326,86 @@ for task, conditions in noise["conditions"].items():
 display(pd.DataFrame(noise_rows)[["task", "verdict", "evidence"]])
 
 # %% [markdown]
+# ## D_tar's size, expert share and label noise (Fig. 5, 9, 10)
+#
+# Read from stage `data_sweep_figure@<sweep>`: at each value of the sweep's key, D_tar was
+# recollected and every method of the sweep retrained on it; params.yaml's own value is the main
+# study's runs on the sweep's seeds. Every comparison is paired per (seed, initial state) with a
+# crossed-bootstrap interval. The rules:
+# - Fig. 5, *greater efficiency than the baselines across dataset sizes*: at every |D_tar|,
+#   CDPC − X > 0 for every baseline X the sweep ran (CAT-TR reads no D_tar: see its own row).
+# - Fig. 9, *benefits from more expert data and performs reliably with little or none*: CDPC at
+#   the highest α minus CDPC at the lowest > 0, and at every α up to 0.1 CDPC − untrained decoder > 0
+#   (the trained decoder still helps).
+# - Fig. 10, *still learns successfully with some labels scrambled*: at every β in (0, 0.2],
+#   CDPC − untrained decoder > 0.
+
+# %%
+DATA_CLAIMS = {
+    "data.transitions": dict(claim="dataset_size", where="Fig. 5, Fig. 16",
+                             paper="greater efficiency compared to the baseline methods across various dataset sizes"),
+    "data.expert_ratio": dict(claim="expert_share", where="§6.2, Fig. 9",
+                              paper="CDPC can benefit from a higher proportion of expert data and perform reliably "
+                                    "with limited or no expert data"),
+    "preferences.flip_ratio": dict(claim="flipped_labels", where="§6.2, Fig. 10",
+                                   paper="CDPC still can learn successfully when only a certain proportion of the "
+                                         "preference labels are scrambled"),
+}
+BASELINES = ["bc_top_10", "bc_top_20", "bc_top_50", "sac_off_rm", "sac_off_tr", "dcc", "mpc_dcc", "cmd", "mpc_cmd"]
+
+
+def interval_text(d: dict) -> str:
+    return f"{d['mean']:+.3g} [{d['low']:+.3g}, {d['high']:+.3g}]"
+
+
+def data_claim(sweep: dict, task: str) -> dict:
+    """One data sweep's claim on one task, from its figure's paired differences CDPC − X at each value."""
+    claim, values, key = DATA_CLAIMS[sweep["key"]], sweep["values"], sweep["key"]
+    gaps = {float(value): by_method for value, by_method in sweep["cdpc_minus"][task].items()}
+    if key == "data.transitions":
+        tests = {f"|D_tar| {v:g}: − {methods.METHODS[x].label}": gaps[v][x] for v in values for x in BASELINES
+                 if x in gaps[v]}
+        shown = {}  # many tests: the evidence shows each size's closest one (and every failure)
+        for v in values:
+            at_size = {name: d for name, d in tests.items() if name.startswith(f"|D_tar| {v:g}:")}
+            closest = min(at_size, key=lambda name: at_size[name]["low"])
+            shown[closest] = at_size[closest]
+    elif key == "data.expert_ratio":
+        tests = {f"CDPC(α {values[-1]:g}) − CDPC(α {values[0]:g})": gaps[values[-1]]["cdpc_at_lowest_value"],
+                 **{f"α {v:g}: − untrained decoder": gaps[v]["untrained_decoder"] for v in values if v <= 0.1}}
+        shown = tests
+    else:
+        tests = {f"β {v:g}: − untrained decoder": gaps[v]["untrained_decoder"] for v in values if 0 < v <= 0.2}
+        shown = tests
+    failed = [name for name, d in tests.items() if not d["low"] > 0]
+    verdict = "not tested" if len(sweep["seeds"]) < 2 or not tests else "does not hold" if failed else "holds"
+    seeds = f"{len(sweep['seeds'])} seed{'s' if len(sweep['seeds']) > 1 else ''}"
+    fails = f"{len(failed)} of {len(tests)} fail" + (f": {', '.join(failed)}" if len(failed) <= 4 else "")
+    evidence = (f"return CDPC, {seeds} × {sweep['episodes']} states: "
+                + "; ".join(f"{name}: {interval_text(d)}" for name, d in shown.items())
+                + (f" ({fails})" if failed and verdict != "not tested" else ""))
+    return dict(claim=claim["claim"], task=task, where=claim["where"], paper=claim["paper"],
+                comparison="each of: " + ", ".join(tests) + " > 0", evidence=evidence, verdict=verdict)
+
+
+sweep_files = (root / "metrics" / "data_sweeps").glob("*.json")
+data_sweeps = sorted((json.loads(path.read_text()) for path in sweep_files),  # in DATA_CLAIMS' order
+                     key=lambda sweep: list(DATA_CLAIMS).index(sweep["key"]) if sweep["key"] in DATA_CLAIMS else 0)
+data_rows = [data_claim(sweep, task) for sweep in data_sweeps if sweep["key"] in DATA_CLAIMS
+             for task in sweep["cdpc_minus"] if task in tasks]
+found = {sweep["key"] for sweep in data_sweeps}
+data_rows += [dict(claim=c["claim"], task="—", where=c["where"], paper=c["paper"], comparison="—",
+                   evidence=f"needs metrics/data_sweeps/<sweep>.json of a data sweep of {key} (stage data_sweep_figure)",
+                   verdict="not tested") for key, c in DATA_CLAIMS.items() if key not in found]
+display(pd.DataFrame(data_rows)[["claim", "task", "verdict", "evidence"]])
+
+# %% [markdown]
 # ## The table
 
 # %%
 untested = [dict(claim=c["id"], task="—", where=c["where"], paper=c["paper"], comparison="—",
                  evidence=f"needs {c['needs']}", verdict="not tested") for c in NOT_TESTED]
-table = pd.DataFrame(gridworld_rows + task_rows + curve_rows + noise_rows + untested)[
+table = pd.DataFrame(gridworld_rows + task_rows + curve_rows + noise_rows + data_rows + untested)[
     ["claim", "task", "where", "paper", "comparison", "evidence", "verdict"]]
 # the readable table (README, figures/claims/claims.md); claims.csv keeps every column
 markdown = table[["claim", "task", "where", "verdict", "evidence"]].to_markdown(index=False)

@@ -34,6 +34,7 @@
 task = "reacher-3joints"
 seed = 0
 method = "dcc"
+condition = ""  # a data sweep's condition SWEEP/VALUE (its own D_tar, cdpc.study.TaskFiles); "": the main study
 settings = {"source_model_iterations": 5000, "rounds": 3, "steps_per_round": 7000, "batch_size": 32, "lr": 0.0001,
             "adversarial_weight": 10.0, "dynamics_weight": 100.0, "action_cycle_weight": 30.0,
             "checkpoint_every": 3500, "hidden": [64, 256], "action_hidden": [64, 256], "discriminator_hidden": [64, 64]}
@@ -46,7 +47,7 @@ max_episode_steps = 0
 # %%
 from cdpc.stage import check_inputs
 
-check_inputs(method, f"{task}/{seed}")  # by hand: a missing input names the `dvc repro` target that makes it
+check_inputs(method, f"{task}/{seed}", condition=condition)  # by hand: a missing input names the `dvc repro` target that makes it
 
 # %%
 import pandas as pd
@@ -63,7 +64,7 @@ TRAINERS = {"dcc": dcc.train_dcc, "cmd": cmd.train_cmd}
 if method not in TRAINERS:
     raise config.ParamsError(f"method = {method!r} is not allowed: expected one of {', '.join(TRAINERS)}")
 method_settings = config.validate_section(method, settings)
-protocol = Protocol.from_parameters(task, seed, mpc=mpc, evaluation=evaluation, gamma=gamma,
+protocol = Protocol.from_parameters(task, seed, condition=condition, mpc=mpc, evaluation=evaluation, gamma=gamma,
                                     max_episode_steps=max_episode_steps)
 train, files = TRAINERS[method], protocol.files
 plots.apply_style()

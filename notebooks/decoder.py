@@ -33,13 +33,14 @@
 task = "reacher-3joints"
 seed = 0
 variant = "cdpc"
+condition = ""  # a data sweep's condition SWEEP/VALUE (its own D_tar, cdpc.study.TaskFiles); "": the main study
 decoder = {"iterations": 500, "batch_pairs": 32, "lr": 0.001, "gamma": 0.99, "beta_dcc": 0.1, "beta_rec": 0.3,
            "dcc_form": "simulator", "dcc_transitions": 3200, "checkpoint_every": 50, "hidden": 128, "dropout": 0.1}
 
 # %%
 from cdpc.stage import check_inputs
 
-check_inputs("decoder", f"{task}/{seed}/{variant}")  # by hand: a missing input names the `dvc repro` target that makes it
+check_inputs("decoder", f"{task}/{seed}/{variant}", condition=condition)  # by hand: a missing input names the `dvc repro` target that makes it
 
 # %%
 import pandas as pd
@@ -59,7 +60,7 @@ settings = config.validate_section("decoder", decoder)
 config.validate_run(task, seed)
 if variant not in VARIANTS:
     raise config.ParamsError(f"variant = {variant!r} is not allowed: expected one of {', '.join(VARIANTS)}")
-files = TaskFiles(project_root(), task)
+files = TaskFiles(project_root(), task, condition)
 domains = pair(task)
 plots.apply_style()
 

@@ -37,6 +37,8 @@
 # %% tags=["parameters"]
 task = "reacher-3joints"
 seed = 0
+condition = ""  # a data sweep's condition SWEEP/VALUE (its own D_tar, cdpc.study.TaskFiles); "": the main study
+with_ablations = True  # the no-L_pref decoder and the CEM/MPPI planners (a data condition: CDPC alone)
 gamma = 0.99
 mpc = {"horizon": 20, "samples": 50, "noise_std": 0.05, "noise_on": "all", "iterations": 3, "elites": 5,
        "init_std": 0.05, "temperature": 1.0}
@@ -46,7 +48,7 @@ max_episode_steps = 0  # data.max_episode_steps: 0 keeps the env's own episode l
 # %%
 from cdpc.stage import check_inputs
 
-check_inputs("evaluate", f"{task}/{seed}")  # by hand: a missing input names the `dvc repro` target that makes it
+check_inputs("evaluate", f"{task}/{seed}", condition=condition)  # by hand: a missing input names the `dvc repro` target that makes it
 
 # %%
 import pandas as pd
@@ -60,13 +62,14 @@ from cdpc.results import StageResults
 from cdpc.rollouts import Stateless
 from cdpc.threads import available_cores, torch_threads
 
-protocol = Protocol.from_parameters(task, seed, mpc=mpc, evaluation=evaluation, gamma=gamma,
+protocol = Protocol.from_parameters(task, seed, condition=condition, mpc=mpc, evaluation=evaluation, gamma=gamma,
                                     max_episode_steps=max_episode_steps)
 files, eval_settings = protocol.files, protocol.evaluation
 plots.apply_style()
 
 decoders = {"cdpc": StateDecoder.load(files.decoder(seed, "cdpc") / "decoder.pt"),
-            "cdpc_no_pref": StateDecoder.load(files.decoder(seed, "no_pref") / "decoder.pt"),
+            **({"cdpc_no_pref": StateDecoder.load(files.decoder(seed, "no_pref") / "decoder.pt")} if with_ablations
+               else {}),
             "untrained_decoder": StateDecoder.load(checkpoint_path(files.decoder(seed, "cdpc"), 0))}
 
 # %% [markdown]
@@ -74,7 +77,7 @@ decoders = {"cdpc": StateDecoder.load(files.decoder(seed, "cdpc") / "decoder.pt"
 
 # %%
 policies = {name: protocol.agent(decoder) for name, decoder in decoders.items()}
-for planner in eval_settings.planners:
+for planner in eval_settings.planners if with_ablations else []:
     if planner != "random_shooting":
         policies[methods.planner_method(planner)] = protocol.agent(decoders["cdpc"], planner)
 policies["bc"] = Stateless(protocol.bc.act)
@@ -102,7 +105,7 @@ accuracy
 # %%
 curves = []
 with torch_threads(available_cores()):  # lockstep batches fill every core (cdpc.threads)
-    for variant, name in (("cdpc", "cdpc"), ("no_pref", "cdpc_no_pref")):
+    for variant, name in (("cdpc", "cdpc"), ("no_pref", "cdpc_no_pref"))[:2 if with_ablations else 1]:
         folder = files.decoder(seed, variant)
         curves.append(protocol.decoder_curve(
             name, ((it, StateDecoder.load(checkpoint_path(folder, it))) for it in checkpoint_iterations(folder))))

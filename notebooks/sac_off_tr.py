@@ -27,6 +27,7 @@
 # %% tags=["parameters"]
 task = "reacher-3joints"
 seed = 0
+condition = ""  # a data sweep's condition SWEEP/VALUE (its own D_tar, cdpc.study.TaskFiles); "": the main study
 gradient_steps = 10000  # baselines.sac_gradient_steps: the same as SAC-Off-RM's
 sac = {"batch_size": 128, "learning_rate": 0.0003, "net_arch": [256, 256], "buffer_size": 100000,
        "learning_starts": 1000, "gamma": 0.99, "tau": 0.005, "train_freq": 1, "gradient_steps": 1}
@@ -36,7 +37,7 @@ max_episode_steps = 0
 # %%
 from cdpc.stage import check_inputs
 
-check_inputs("sac_off_tr", f"{task}/{seed}")  # by hand: a missing input names the `dvc repro` target that makes it
+check_inputs("sac_off_tr", f"{task}/{seed}", condition=condition)  # by hand: a missing input names the `dvc repro` target that makes it
 
 # %%
 import pandas as pd
@@ -55,7 +56,7 @@ sac_settings = config.validate_parts(baselines={"sac_gradient_steps": gradient_s
                                      evaluation={"episodes": episodes},
                                      data={"max_episode_steps": max_episode_steps}).experts.sac
 config.validate_run(task, seed)
-files = TaskFiles(project_root(), task)
+files = TaskFiles(project_root(), task, condition)
 domains = pair(task)
 out = files.outputs.run(seed) / "sac_off_tr"
 out.mkdir(parents=True, exist_ok=True)

@@ -30,6 +30,8 @@
 
 # %% tags=["parameters"]
 env = "Reacher-3joints-v0"
+task = ""       # under a data condition, the task whose D_tar this is (its copy of the target expert)
+condition = ""  # a data sweep's condition SWEEP/VALUE (cdpc.study.TaskFiles); "": the main study's D_tar of env
 seed = 0
 transitions = 50000
 expert_ratio = 0.2
@@ -40,7 +42,7 @@ preferences = {"seed": 0, "n_pairs": 2000, "n_heldout_pairs": 500, "heldout_frac
 # %%
 from cdpc.stage import check_inputs
 
-check_inputs("data_target", env)  # by hand: a missing input names the `dvc repro` target that makes it
+check_inputs("data_target", task if condition else env, condition=condition)  # by hand: a missing input names the `dvc repro` target that makes it
 
 # %%
 import pandas as pd
@@ -49,14 +51,22 @@ from IPython.display import display
 from cdpc import config, data as datasets, experts, plots
 from cdpc.io import write_json
 from cdpc.paths import output_root, project_root
+from cdpc.study import TaskFiles
 
 config.validate_section("data", {"seed": seed, "transitions": transitions, "expert_ratio": expert_ratio,
                                  "max_episode_steps": max_episode_steps}, partial=True)
 preference_settings = config.validate_section("preferences", preferences)
 env_id = config.target_env_id(env)
 root = project_root()
-out_root = output_root(root)  # where results go: scratch/ unless a pipeline stage runs this
-out = out_root / "data" / "target" / env
+if condition:  # the task's own copy of the target expert; D_tar and its report under the condition
+    files = TaskFiles(root, task, condition)
+    if files.target_env != env:
+        raise config.ParamsError(f"env = {env!r} is not task {task!r}'s target env ({files.target_env})")
+    expert_path, out, metrics_path = files.target_expert, files.outputs.target_inputs, files.outputs.target_data_metrics
+else:
+    out_root = output_root(root)  # where results go: scratch/ unless a pipeline stage runs this
+    expert_path, out = root / "data" / "experts" / env / "expert.zip", out_root / "data" / "target" / env
+    metrics_path = out_root / "metrics" / "data" / f"{env}.json"
 plots.apply_style()
 
 # %% [markdown]
@@ -66,7 +76,7 @@ plots.apply_style()
 # episodes vary; the sampling is seeded, so the dataset is reproducible.
 
 # %%
-expert = experts.load_expert(root / "data" / "experts" / env / "expert.zip")
+expert = experts.load_expert(expert_path)
 policy = experts.expert_policy(expert, deterministic=False, seed=seed)
 episodes, _ = datasets.collect_dataset(out / "episodes", env_id, policy, domain="target",
                                        transitions=transitions, expert_ratio=expert_ratio, seed=seed,
@@ -123,6 +133,6 @@ metrics = {
     "ranking_spearman_with_returns": spearman,
     "seed": seed,
 }
-(out_root / "metrics" / "data").mkdir(parents=True, exist_ok=True)
-write_json(out_root / "metrics" / "data" / f"{env}.json", metrics)
+metrics_path.parent.mkdir(parents=True, exist_ok=True)
+write_json(metrics_path, metrics)
 metrics

@@ -30,6 +30,7 @@
 # %% tags=["parameters"]
 task = "reacher-3joints"
 seed = 0
+condition = ""  # a data sweep's condition SWEEP/VALUE (its own D_tar, cdpc.study.TaskFiles); "": the main study
 target_models = {"dynamics_members": 5, "dynamics_hidden": 200, "dynamics_layers": 3, "dynamics_iterations": 5000,
                  "bc_iterations": 5000, "bc_top_fraction": 0.2, "batch_size": 128}
 dcc_form = "simulator"
@@ -37,7 +38,7 @@ dcc_form = "simulator"
 # %%
 from cdpc.stage import check_inputs
 
-check_inputs("models", f"{task}/{seed}")  # by hand: a missing input names the `dvc repro` target that makes it
+check_inputs("models", f"{task}/{seed}", condition=condition)  # by hand: a missing input names the `dvc repro` target that makes it
 
 # %%
 import numpy as np
@@ -55,7 +56,7 @@ from cdpc.threads import torch_threads
 settings = config.validate_section("target_models", target_models)
 config.validate_section("decoder", {"dcc_form": dcc_form}, partial=True)
 config.validate_run(task, seed)
-files = TaskFiles(project_root(), task)
+files = TaskFiles(project_root(), task, condition)
 out = files.outputs.models(seed)
 out.mkdir(parents=True, exist_ok=True)
 plots.apply_style()

@@ -85,3 +85,13 @@ sweeps:               # two conditions of one sweep (distinct files), one of the
     values: [0.1]
     seeds: [0]
     episodes: 1
+data_sweeps:          # one condition of each (every kind of stage once)
+  target_size:
+    values: [4000]     # 80 episodes: enough for the smoke labels' held-out pairs
+    seeds: [0]
+  expert_share:
+    values: [0.5]
+    seeds: [0]
+  label_flips:
+    values: [0.2]
+    seeds: [0]

@@ -124,8 +124,8 @@ def rewrite(text: str, wanted: dict[str, list[str]]) -> str:
         top = re.match(r"^  ([^\s#:][^:]*):", line)
         if top:
             stage = top.group(1)
-        if stage in wanted and re.match(r"^\s+deps: \*\w+", line):
-            done.add(stage)  # a YAML alias: the anchor's stage writes the shared list
+        if stage in wanted and re.match(r"^\s+(deps|<<): \*\w+", line):
+            done.add(stage)  # a YAML alias (of the deps, or merged body): the anchor's stage writes the shared list
         dep = re.match(rf"^(\s+)- {PACKAGE}(/\S*)?(\s|$)", line)
         if dep and stage in wanted:
             if stage not in done:  # the first code dep line of the block: write them all here

@@ -31,6 +31,7 @@ HALFCHEETAH = {
     "decoder": {"dcc_form": "model"},  # the learned source model; reacher's repro test uses the simulator
     "sweeps": {name: {"tasks": ["halfcheetah-3legs"]} for name in ("planner_noise", "planner_init_std")},
     "model_noise": {"tasks": ["halfcheetah-3legs"]},
+    "data_sweeps": {name: {"tasks": ["halfcheetah-3legs"]} for name in ("target_size", "expert_share", "label_flips")},
 }
 
 

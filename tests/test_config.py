@@ -276,7 +276,7 @@ def test_cdpc_stage_items_are_tasks_seeds_and_variants():
 
 def test_robosuite_tasks_need_the_learned_dcc_form(raw):
     raw["study"]["tasks"] = task_envs(["panda-iiwa-lift"])
-    for section in [*raw["sweeps"].values(), raw["model_noise"]]:  # their tasks are the study's
+    for section in [*raw["sweeps"].values(), *raw["data_sweeps"].values(), raw["model_noise"]]:  # the study's tasks
         section["tasks"] = ["panda-iiwa-lift"]
     raw["experts"]["source_steps"]["Panda-Lift-v0"] = 10
     raw["experts"]["target_steps"]["IIWA-Lift-v0"] = 10

@@ -101,3 +101,15 @@ def test_the_worked_examples_run(smoke_pipeline, tmp_path):
     run(project, "-m", "cdpc.stage", "sweep_figures", "planner_samples")
     summary = json.loads((project / "metrics" / "sweeps" / "planner_samples.json").read_text())
     assert summary["key"] == "mpc.samples"
+
+    # the data sweep: its condition's D_tar and what learns from it, then its figure
+    condition = "label_count/50"
+    for stage_name, item in (("data_target", TASK), ("models", f"{TASK}/0"), ("decoder", f"{TASK}/0/cdpc"),
+                             ("evaluate", f"{TASK}/0")):
+        run(project, "-m", "cdpc.stage", stage_name, item, "--condition", condition)
+    labels = json.loads((project / "metrics" / "conditions" / "label_count" / "50" / "data" / f"{TASK}.json").read_text())
+    assert labels["pairs"] == 50
+    run(project, "-m", "cdpc.stage", "data_sweep_figure", "label_count")
+    summary = json.loads((project / "metrics" / "data_sweeps" / "label_count.json").read_text())
+    assert summary["key"] == "preferences.n_pairs" and summary["values"] == [50, params["preferences"]["n_pairs"]]
+    assert (project / "figures" / "data_sweeps" / "label_count" / f"{TASK}.png").stat().st_size > 10_000

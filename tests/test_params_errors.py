@@ -136,7 +136,7 @@ def test_the_largest_seed_passes(raw):
     for path in SEED_KEYS:
         _plant(raw, path, 2**32 - 1)
     raw["study"]["seeds"] = [0, 2**32 - 1]
-    for section in [*raw["sweeps"].values(), raw["model_noise"]]:  # their seeds are the study's
+    for section in [*raw["sweeps"].values(), *raw["data_sweeps"].values(), raw["model_noise"]]:  # the study's seeds
         section["seeds"] = [0, 2**32 - 1]
     config.parse(raw)
     raw["study"]["seeds"] = [0, 2**32]

@@ -33,10 +33,23 @@ SWEEP_FIGURES = ("sweep_figures@planner_noise", "sweep_figures@planner_init_std"
 PLANNING_ANALYSES = ("model_noise@reacher-3joints-0-0.0", "model_noise@reacher-3joints-0-0.1",
                      "candidate_ranking@reacher-3joints-0", "episode_video@reacher-3joints")
 ANALYSIS_FIGURES = ("model_noise_table", "candidate_ranking_figure@reacher-3joints")
+# the smoke profile's data sweeps: one value each, every stage of the sweep on its own D_tar
+DATA_SWEEP_DATA = ("target_size_data_target@target_size-4000-reacher-3joints",
+                   "expert_share_data_target@expert_share-0.5-reacher-3joints",
+                   "label_flips_data_target@label_flips-0.2-reacher-3joints")
+DATA_SWEEP_STAGES = (*DATA_SWEEP_DATA,
+                     *(f"{sweep}_{kind}@{sweep}-{value}-reacher-3joints-0{'-cdpc' if kind == 'decoder' else ''}"
+                       for sweep, value, kinds in (("target_size", 4000, ("models", "decoder", "evaluate", "baselines",
+                                                                          "sac_off_tr", "dcc", "cmd")),
+                                                   ("expert_share", 0.5, ("models", "decoder", "evaluate")),
+                                                   ("label_flips", 0.2, ("models", "decoder", "evaluate")))
+                       for kind in kinds))
+DATA_SWEEP_FIGURES = tuple(f"data_sweep_figure@{sweep}" for sweep in ("target_size", "expert_share", "label_flips"))
 # the stages that read the planner's params (mpc): CDPC's evaluation, every baseline with a
 # state decoder, the sweeps' conditions and the analyses that plan (the figures read only their outputs)
 PLANNER_STAGES = ("evaluate@reacher-3joints-0", "dcc@reacher-3joints-0", "cmd@reacher-3joints-0",
-                  "cat_tr@reacher-3joints-0", *SWEEP_STAGES, *PLANNING_ANALYSES)
+                  "cat_tr@reacher-3joints-0", *SWEEP_STAGES, *PLANNING_ANALYSES,
+                  *(name for name in DATA_SWEEP_STAGES if name.split("@")[0].endswith(("_evaluate", "_dcc", "_cmd"))))
 
 
 def _parameters_cell(notebook: str) -> dict:
@@ -113,7 +126,7 @@ def test_dvc_repro_is_incremental(smoke_pipeline, tmp_path):
     """repro runs every stage; a second repro does nothing; a param makes only its readers stale."""
     first = smoke_pipeline.repro_log
     for name in (*CORE_STAGES, *CDPC_STAGES, *SWEEP_STAGES, *SWEEP_FIGURES, *PLANNING_ANALYSES, *ANALYSIS_FIGURES,
-                 "claims", "morphologies"):
+                 *DATA_SWEEP_STAGES, *DATA_SWEEP_FIGURES, "claims", "morphologies"):
         assert f"Running stage '{name}'" in first, name
     built = smoke_pipeline.root
     for fig in ("fig6_decoder_performance", "fig6_decoder_performance_all", "fig7_without_preferences",
@@ -158,16 +171,17 @@ def test_dvc_repro_is_incremental(smoke_pipeline, tmp_path):
     metrics.write_bytes(original)
     # ...and a teacher param reruns the target data and what learns from it, never the experts.
     # The data stage runs for real; what learns from it is read off `dvc status` instead of
-    # rerun (its 11 stages would take minutes).
+    # rerun (its 11 stages would take minutes). The data sweeps' D_tar read the teacher's params too.
     (project / "params.yaml").write_text(text.replace("flip_ratio: 0.0", "flip_ratio: 0.1"))
-    assert _stale_stages(project) == {"data_target@Reacher-3joints-v0"}
+    # (and the data sweeps' figures: a sweep of flip_ratio pairs each value with params.yaml's)
+    assert _stale_stages(project) == {"data_target@Reacher-3joints-v0", *DATA_SWEEP_DATA, *DATA_SWEEP_FIGURES}
     dvc(project, "repro", "data_target@Reacher-3joints-v0")
     # the task's copy of its inputs is next; what learns from it follows once it has run
-    assert _stale_stages(project) == {"task_inputs@reacher-3joints"}
+    assert _stale_stages(project) == {"task_inputs@reacher-3joints", *DATA_SWEEP_DATA, *DATA_SWEEP_FIGURES}
     dvc(project, "repro", "task_inputs@reacher-3joints")
     # the figures read only those stages' outputs: they rerun after them
     assert _stale_stages(project) == ((set(CDPC_STAGES) - {"cdpc_figures@reacher-3joints"}) | set(SWEEP_STAGES)
-                                      | set(PLANNING_ANALYSES))
+                                      | set(PLANNING_ANALYSES) | set(DATA_SWEEP_DATA) | set(DATA_SWEEP_FIGURES))
     assert "zero_dcc_loss_decoders" in dvc(project, "metrics", "show")
     assert "preferences.flip_ratio" in dvc(project, "params", "diff")
 
