@@ -11,7 +11,7 @@ export PATH := $(abspath $(BIN)):$(PATH)
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: setup repro test lab smoke paper clean-venv
+.PHONY: setup repro headline test lab smoke paper clean-venv
 
 $(STAMP): pyproject.toml requirements.lock scripts/install_system_deps.sh scripts/jupyterlab-overrides.json
 	bash scripts/install_system_deps.sh
@@ -35,6 +35,14 @@ repro: $(STAMP)
 	$(CHECK_IDLE)
 	$(BIN)/python -m cdpc.config check
 	$(BIN)/dvc repro
+
+## The headline alone: the gridworld (Fig. 1) and reacher-3joints with every method on learning
+## seeds 0-2 (Fig. 6, 7, 8, 12 and the summary), as a DVC experiment (cdpc-profile); not the claims
+## table, which reads every stage of the study (make repro).
+HEADLINE := gridworld cdpc_figures@reacher-3joints
+headline: $(STAMP)
+	$(CHECK_IDLE)
+	$(BIN)/cdpc-profile default --seeds 0 1 2 $(HEADLINE)
 
 ## The test suite (smoke profile; both cores, pytest-xdist; 7.4-10.3 minutes on a 2-core AMD EPYC, 9-12.6 with the set-up: the VM's speed varies by day).
 test: $(STAMP)

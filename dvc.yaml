@@ -1040,17 +1040,20 @@ stages:
             cache: false
             persist: true
 
-  # ---- Table 3 (App. F.1, params `model_noise`): CDPC planning through a noisy dynamics model, on the
-  # evaluation episodes. A condition (task, seed, alpha) is one stage item and one file.
   # ---- data sweeps (params data_sweeps; docs/extending.md): each value recollects D_tar, and
   # every stage of the sweep reruns on it. A block per stage and sweep, as DVC's matrix cannot
-  # take a sweep's values from its name; each body is the first sweep's (a YAML merge key).
+  # take a sweep's values from its name. Each body is a YAML merge key of the anchor
+  # (&condition_<stage>) in the first block of that stage: expert_share's for D_tar, the models,
+  # the decoder and evaluate; target_size's for the baselines, SAC-Off-TR, DCC and CMD. Removing
+  # the block that holds an anchor breaks every block that merges it: move the anchor first.
+  # Each block's deps: what its notebook reads, of the task's inputs and the condition's D_tar.
   expert_share_data_target:   # its D_tar and labels, the key set to the value (the task's copy of the target expert)
     matrix:
       sweep: [expert_share]
       value: ${data_sweeps.expert_share.values}
       task: ${data_sweeps.expert_share.tasks}
     <<: &condition_data_target
+      meta: {default_minutes: 0.5}   # rough wall time, default profile (stage.check_inputs)
       cmd: python -m cdpc.stage data_target ${item.task} --condition ${item.sweep}/${item.value}
       deps:
         - notebooks/target_data.py
@@ -1102,6 +1105,7 @@ stages:
       task: ${data_sweeps.expert_share.tasks}
       seed: ${data_sweeps.expert_share.seeds}
     <<: &condition_models
+      meta: {default_minutes: 1.8}   # rough wall time, default profile (stage.check_inputs)
       cmd: python -m cdpc.stage models ${item.task}/${item.seed} --condition ${item.sweep}/${item.value}
       deps:
         - notebooks/target_models.py
@@ -1126,8 +1130,6 @@ stages:
         - cdpc/stage.py
         - cdpc/study.py
         - cdpc/threads.py
-        - data/tasks/${item.task}/source_expert.zip
-        - data/tasks/${item.task}/target_expert.zip
         - data/tasks/${item.task}/source
         - data/conditions/${item.sweep}/${item.value}/tasks/${item.task}/target
       params:
@@ -1151,6 +1153,7 @@ stages:
       seed: ${data_sweeps.expert_share.seeds}
       variant: [cdpc]
     <<: &condition_decoder
+      meta: {default_minutes: 2.3}   # rough wall time, default profile (stage.check_inputs)
       cmd: python -m cdpc.stage decoder ${item.task}/${item.seed}/${item.variant} --condition ${item.sweep}/${item.value}
       deps:
         - notebooks/decoder.py
@@ -1175,7 +1178,6 @@ stages:
         - cdpc/study.py
         - cdpc/threads.py
         - data/tasks/${item.task}/source_expert.zip
-        - data/tasks/${item.task}/target_expert.zip
         - data/tasks/${item.task}/source
         - data/conditions/${item.sweep}/${item.value}/tasks/${item.task}/target
         - data/conditions/${item.sweep}/${item.value}/cdpc/${item.task}/seed${item.seed}/models
@@ -1198,6 +1200,7 @@ stages:
       task: ${data_sweeps.expert_share.tasks}
       seed: ${data_sweeps.expert_share.seeds}
     <<: &condition_evaluate
+      meta: {default_minutes: 2.2}   # rough wall time, default profile (stage.check_inputs)
       cmd: python -m cdpc.stage evaluate ${item.task}/${item.seed} --condition ${item.sweep}/${item.value}
       deps:
         - notebooks/evaluate.py
@@ -1225,9 +1228,7 @@ stages:
         - cdpc/stage.py
         - cdpc/study.py
         - cdpc/threads.py
-        - data/tasks/${item.task}/source_expert.zip
         - data/tasks/${item.task}/target_expert.zip
-        - data/tasks/${item.task}/source
         - data/conditions/${item.sweep}/${item.value}/tasks/${item.task}/target
         - data/conditions/${item.sweep}/${item.value}/cdpc/${item.task}/seed${item.seed}/models
         - data/conditions/${item.sweep}/${item.value}/cdpc/${item.task}/seed${item.seed}/decoder_cdpc
@@ -1321,6 +1322,7 @@ stages:
       task: ${data_sweeps.target_size.tasks}
       seed: ${data_sweeps.target_size.seeds}
     <<: &condition_baselines
+      meta: {default_minutes: 4.5}   # rough wall time, default profile (stage.check_inputs)
       cmd: python -m cdpc.stage baselines ${item.task}/${item.seed} --condition ${item.sweep}/${item.value}
       deps:
         - notebooks/baselines.py
@@ -1356,9 +1358,6 @@ stages:
         - cdpc/stage.py
         - cdpc/study.py
         - cdpc/threads.py
-        - data/tasks/${item.task}/source_expert.zip
-        - data/tasks/${item.task}/target_expert.zip
-        - data/tasks/${item.task}/source
         - data/conditions/${item.sweep}/${item.value}/tasks/${item.task}/target
       params:
         - baselines
@@ -1385,6 +1384,7 @@ stages:
       task: ${data_sweeps.target_size.tasks}
       seed: ${data_sweeps.target_size.seeds}
     <<: &condition_sac_off_tr
+      meta: {default_minutes: 3.0}   # rough wall time, default profile (stage.check_inputs)
       cmd: python -m cdpc.stage sac_off_tr ${item.task}/${item.seed} --condition ${item.sweep}/${item.value}
       deps:
         - notebooks/sac_off_tr.py
@@ -1419,9 +1419,6 @@ stages:
         - cdpc/stage.py
         - cdpc/study.py
         - cdpc/threads.py
-        - data/tasks/${item.task}/source_expert.zip
-        - data/tasks/${item.task}/target_expert.zip
-        - data/tasks/${item.task}/source
         - data/conditions/${item.sweep}/${item.value}/tasks/${item.task}/target
       params:
         - baselines.sac_gradient_steps
@@ -1448,6 +1445,7 @@ stages:
       task: ${data_sweeps.target_size.tasks}
       seed: ${data_sweeps.target_size.seeds}
     <<: &condition_dcc
+      meta: {default_minutes: 8}   # rough wall time, default profile (stage.check_inputs)
       cmd: python -m cdpc.stage dcc ${item.task}/${item.seed} --condition ${item.sweep}/${item.value}
       deps:
         - notebooks/correspondence.py
@@ -1490,7 +1488,6 @@ stages:
         - cdpc/study.py
         - cdpc/threads.py
         - data/tasks/${item.task}/source_expert.zip
-        - data/tasks/${item.task}/target_expert.zip
         - data/tasks/${item.task}/source
         - data/conditions/${item.sweep}/${item.value}/tasks/${item.task}/target
         - data/conditions/${item.sweep}/${item.value}/cdpc/${item.task}/seed${item.seed}/models
@@ -1523,6 +1520,7 @@ stages:
       task: ${data_sweeps.target_size.tasks}
       seed: ${data_sweeps.target_size.seeds}
     <<: &condition_cmd
+      meta: {default_minutes: 12}   # rough wall time, default profile (stage.check_inputs)
       cmd: python -m cdpc.stage cmd ${item.task}/${item.seed} --condition ${item.sweep}/${item.value}
       deps:
         - notebooks/correspondence.py
@@ -1565,7 +1563,6 @@ stages:
         - cdpc/study.py
         - cdpc/threads.py
         - data/tasks/${item.task}/source_expert.zip
-        - data/tasks/${item.task}/target_expert.zip
         - data/tasks/${item.task}/source
         - data/conditions/${item.sweep}/${item.value}/tasks/${item.task}/target
         - data/conditions/${item.sweep}/${item.value}/cdpc/${item.task}/seed${item.seed}/models
@@ -1619,9 +1616,9 @@ stages:
       - cdpc/statistics.py
       - cdpc/study.py
       - metrics/conditions/${item.sweep}
-      - metrics/cdpc         # the main study's runs: params.yaml's own value, and CAT-TR
+      - metrics/cdpc         # the main study's runs: params.yaml's own value, and CAT-TR (coarse: every task and seed)
     params:
-      - data_sweeps
+      - data_sweeps            # (whole: a params key cannot name the item's sweep)
       - data.transitions       # the main study's value of each key a data sweep may vary
       - data.expert_ratio
       - preferences.flip_ratio
@@ -1640,6 +1637,8 @@ stages:
           cache: false
           persist: true
 
+  # ---- Table 3 (App. F.1, params `model_noise`): CDPC planning through a noisy dynamics model, on the
+  # evaluation episodes. A condition (task, seed, alpha) is one stage item and one file.
   model_noise:
     matrix:
       task: ${model_noise.tasks}

@@ -191,8 +191,8 @@ sweeps:               # one planner key varied on VALIDATION episodes (stages sw
     episodes: 10
 
 data_sweeps:          # D_tar recollected with one key changed, every stage of `methods` rerun on it (stages
-                      # <name>_<stage>@<name>-VALUE-TASK-SEED, data_sweep_figure@<name>). params.yaml's own value is
-                      # the main study's runs (same seeds, same evaluation episodes): the values leave it out.
+                      # <name>_<stage>@<name>-VALUE-TASK[-SEED[-cdpc]], data_sweep_figure@<name>). params.yaml's own
+                      # value is the main study's runs (same seeds, same evaluation episodes): the values leave it out.
   target_size:        # Fig. 5: |D_tar| (the expert share, labels and training budgets as above)
     key: data.transitions
     values: [10000, 25000, 200000]

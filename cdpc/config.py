@@ -506,7 +506,7 @@ class NamedEntries:
 
 SWEEPS = NamedEntries(SweepParams, "Sweeps on validation episodes (stages sweep_<name>@TASK-SEED-VALUE, "
                                    "sweep_figures@<name>): each a planner key and its values")
-DATA_SWEEPS = NamedEntries(DataSweepParams, "Sweeps of D_tar (stages <name>_<stage>@<name>-VALUE-TASK-SEED, "
+DATA_SWEEPS = NamedEntries(DataSweepParams, "Sweeps of D_tar (stages <name>_<stage>@<name>-VALUE-TASK[-SEED], "
                                             "data_sweep_figure@<name>): each a data key and its values")
 _ENTRY_NAME = re.compile(r"[a-z][a-z0-9_]*")
 
@@ -952,11 +952,17 @@ def check_sweep_stages(params: Params, pipeline: Any, source: str) -> None:
             raise ParamsError(f"{source}: sweeps.{name} has no stage sweep_{name} in dvc.yaml{_suggest(name, declared)}; "
                               "a sweep needs its block there (docs/extending.md)")
     for name, sweep in params.data_sweeps.items():
-        missing = [block for block in data_sweep_stages(name, sweep) if block not in stages]
+        wanted = data_sweep_stages(name, sweep)
+        missing = [block for block in wanted if block not in stages]
         if missing:
             raise ParamsError(f"{source}: data_sweeps.{name} has no stage {missing[0]} in dvc.yaml; a data sweep "
-                              f"needs one block per stage ({', '.join(data_sweep_stages(name, sweep))}: "
-                              "docs/extending.md)")
+                              f"needs one block per stage ({', '.join(wanted)}: docs/extending.md)")
+        # a block of a method the sweep does not list would still run: DVC reads blocks, not `methods`
+        extra = [block for block in stages if block.startswith(f"{name}_") and block not in wanted
+                 and block[len(name) + 1:] in DATA_SWEEP_METHODS]
+        if extra:
+            raise ParamsError(f"{source}: dvc.yaml has stage {extra[0]}, but data_sweeps.{name}.methods = "
+                              f"{sweep.methods!r} does not list {extra[0][len(name) + 1:]}: add it, or remove the block")
 
 
 def data_sweep_stages(name: str, sweep: DataSweepParams) -> list[str]:

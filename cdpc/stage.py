@@ -231,16 +231,20 @@ def condition_run(name: str, stage: Stage, params: config.Params, condition: str
     its parameters function under the condition. Its D_tar stage runs per task."""
     if name not in CONDITIONED:
         raise StageError(f"stage {name!r} takes no --condition; those that do: {', '.join(CONDITIONED)}")
-    params = config.data_condition(params, condition)
+    under = config.data_condition(params, condition)
+    sweep = condition.split("/")[0]
+    runs = [block[len(sweep) + 1:] for block in config.data_sweep_stages(sweep, params.data_sweeps[sweep])]
+    if name not in runs:
+        raise StageError(f"stage {name!r} is not one data sweep {sweep} runs ({', '.join(runs)}: its methods)")
 
-    def parameters(params: config.Params, item: str | None) -> dict:
+    def parameters(_: config.Params, item: str | None) -> dict:
         if name == "data_target":  # the item is a task: D_tar of its target env
-            return {**stage.parameters(params, params.study.tasks[item]["target"]), "task": item,
+            return {**stage.parameters(under, under.study.tasks[item]["target"]), "task": item,
                     "condition": condition}
-        return {**stage.parameters(params, item), "condition": condition,
+        return {**stage.parameters(under, item), "condition": condition,
                 **({"with_ablations": False} if name == "evaluate" else {})}
 
-    return params, parameters
+    return under, parameters
 
 
 def condition_items(name: str, stage: Stage, params: config.Params) -> list[str]:

@@ -59,6 +59,8 @@ class TaskFiles:
             raise ValueError(f"unknown task {self.task!r}; known tasks: {', '.join(PAIR_ENV_IDS)}")
         object.__setattr__(self, "root", Path(self.root))
         object.__setattr__(self, "condition", self.condition or None)  # a notebook's "" is the main study
+        if self.condition and (self.condition.count("/") != 1 or not all(self.condition.split("/"))):
+            raise ValueError(f"condition {self.condition!r}: expected SWEEP/VALUE, e.g. expert_share/0.5")
 
     @property
     def outputs(self) -> "TaskFiles":

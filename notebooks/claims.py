@@ -333,7 +333,13 @@ display(pd.DataFrame(noise_rows)[["task", "verdict", "evidence"]])
 # study's runs on the sweep's seeds. Every comparison is paired per (seed, initial state) with a
 # crossed-bootstrap interval. The rules:
 # - Fig. 5, *greater efficiency than the baselines across dataset sizes*: at every |D_tar|,
-#   CDPC − X > 0 for every baseline X the sweep ran (CAT-TR reads no D_tar: see its own row).
+#   CDPC − X > 0 for every baseline X of the sweep (CAT-TR reads no D_tar: see its own row). While
+#   a baseline's stages have not run at every size, the claim is not tested, unless one that ran
+#   already fails it.
+#
+# The evidence shows beside each crossed-bootstrap interval the t-interval over the seeds' mean
+# differences: with three seeds the bootstrap's seed axis is coarse, and the t-interval is the
+# stricter reading (the verdict follows the crossed bootstrap, as every other row does).
 # - Fig. 9, *benefits from more expert data and performs reliably with little or none*: CDPC at
 #   the highest α minus CDPC at the lowest > 0, and at every α up to 0.1 CDPC − untrained decoder > 0
 #   (the trained decoder still helps).
@@ -351,11 +357,15 @@ DATA_CLAIMS = {
                                    paper="CDPC still can learn successfully when only a certain proportion of the "
                                          "preference labels are scrambled"),
 }
-BASELINES = ["bc_top_10", "bc_top_20", "bc_top_50", "sac_off_rm", "sac_off_tr", "dcc", "mpc_dcc", "cmd", "mpc_cmd"]
+# what CDPC is paired with at each value besides the baselines: its references and itself at other values
+NOT_BASELINES = ("untrained_decoder", "bc", "expert", "random", "zero_action", "cdpc_at_main_value",
+                 "cdpc_at_lowest_value")
 
 
 def interval_text(d: dict) -> str:
-    return f"{d['mean']:+.3g} [{d['low']:+.3g}, {d['high']:+.3g}]"
+    """The crossed-bootstrap interval, and the coarser t-interval over the seeds' means beside it."""
+    return (f"{d['mean']:+.3g} [{d['low']:+.3g}, {d['high']:+.3g}] "
+            f"(seeds' t: [{d['seed_t_low']:+.3g}, {d['seed_t_high']:+.3g}])")
 
 
 def data_claim(sweep: dict, task: str) -> dict:
@@ -363,8 +373,8 @@ def data_claim(sweep: dict, task: str) -> dict:
     claim, values, key = DATA_CLAIMS[sweep["key"]], sweep["values"], sweep["key"]
     gaps = {float(value): by_method for value, by_method in sweep["cdpc_minus"][task].items()}
     if key == "data.transitions":
-        tests = {f"|D_tar| {v:g}: − {methods.METHODS[x].label}": gaps[v][x] for v in values for x in BASELINES
-                 if x in gaps[v]}
+        tests = {f"|D_tar| {v:g}: − {methods.METHODS[x].label}": d for v in values for x, d in gaps[v].items()
+                 if x not in NOT_BASELINES}
         shown = {}  # many tests: the evidence shows each size's closest one (and every failure)
         for v in values:
             at_size = {name: d for name, d in tests.items() if name.startswith(f"|D_tar| {v:g}:")}
@@ -378,12 +388,15 @@ def data_claim(sweep: dict, task: str) -> dict:
         tests = {f"β {v:g}: − untrained decoder": gaps[v]["untrained_decoder"] for v in values if 0 < v <= 0.2}
         shown = tests
     failed = [name for name, d in tests.items() if not d["low"] > 0]
-    verdict = "not tested" if len(sweep["seeds"]) < 2 or not tests else "does not hold" if failed else "holds"
+    # a method stage that has not run yet leaves the claim untested, unless one that ran already fails it
+    untested = len(sweep["seeds"]) < 2 or not tests or (sweep["not_run"] and not failed)
+    verdict = "not tested" if untested else "does not hold" if failed else "holds"
     seeds = f"{len(sweep['seeds'])} seed{'s' if len(sweep['seeds']) > 1 else ''}"
     fails = f"{len(failed)} of {len(tests)} fail" + (f": {', '.join(failed)}" if len(failed) <= 4 else "")
     evidence = (f"return CDPC, {seeds} × {sweep['episodes']} states: "
                 + "; ".join(f"{name}: {interval_text(d)}" for name, d in shown.items())
-                + (f" ({fails})" if failed and verdict != "not tested" else ""))
+                + (f" ({fails})" if failed and verdict != "not tested" else "")
+                + (f"; not run yet: {', '.join(sweep['not_run'])}" if sweep["not_run"] else ""))
     return dict(claim=claim["claim"], task=task, where=claim["where"], paper=claim["paper"],
                 comparison="each of: " + ", ".join(tests) + " > 0", evidence=evidence, verdict=verdict)
 

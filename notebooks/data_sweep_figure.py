@@ -59,7 +59,7 @@ from cdpc import config, methods, plots
 from cdpc.io import write_json, write_text
 from cdpc.paths import project_root
 from cdpc.results import StageResults, returns_matrix
-from cdpc.statistics import CROSSED_NOTE, crossed_bootstrap
+from cdpc.statistics import CROSSED_NOTE, crossed_bootstrap, seed_t_interval
 from cdpc.study import DataSweepFiles, TaskFiles
 
 sweeps = config.validate_section("data_sweeps", data_sweeps)
@@ -79,14 +79,6 @@ KEY_LABELS = {"data.transitions": ("|D_tar|", "|D_tar| (transitions)"),  # key: 
               "data.expert_ratio": ("α", "α: share of expert trajectories in D_tar"),
               "preferences.flip_ratio": ("β", "β: share of flipped preference labels"),
               "preferences.n_pairs": ("labelled pairs", "labelled training pairs of D_tar trajectories")}
-# the methods each stage measures at every value (the CEM/MPPI planners and the no-L_pref decoder
-# are the main study's alone); CDPC first, the score's anchors (random, zero action) in the metrics only
-MEASURED = {name: row.stage for name, row in methods.METHODS.items()
-            if row.stage in settings.methods and name not in ("cdpc_no_pref", "cdpc_cem", "cdpc_mppi")}
-# drawn: Fig. 5's methods and the references (the rest, e.g. BC-top-10% and the planner with
-# DCC's decoder, are in the metrics)
-DRAWN = [name for name in MEASURED if name in ("cdpc", "untrained_decoder", "bc", "expert", "bc_top_20", "sac_off_tr",
-                                               "sac_off_rm", "dcc", "cmd")]
 
 
 def task_files(task: str, value) -> TaskFiles:
@@ -94,39 +86,66 @@ def task_files(task: str, value) -> TaskFiles:
     return TaskFiles(root, task, None if value == current else files.condition(value))
 
 
+# A sweep's method stages that have not run at every value and seed yet (DCC and CMD take the
+# longest) are left out and named under the figure; evaluate (CDPC) must have run.
+ran = [stage for stage in settings.methods
+       if all(StageResults(task_files(task, value), seed, stage).exists()
+              for task in settings.tasks for value in values for seed in settings.seeds)]
+not_run = [stage for stage in settings.methods if stage not in ran]
+if "evaluate" in not_run:
+    raise FileNotFoundError(f"data sweep {sweep}: stage evaluate has not run at every value and seed; "
+                            f"`dvc repro data_sweep_figure@{sweep}` runs it")
+# the methods each stage measures at every value (the CEM/MPPI planners and the no-L_pref decoder
+# are the main study's alone); CDPC first, the score's anchors (random, zero action) in the metrics only
+MEASURED = {name: row.stage for name, row in methods.METHODS.items()
+            if row.stage in ran and name not in ("cdpc_no_pref", "cdpc_cem", "cdpc_mppi")}
+# drawn: Fig. 5's methods and the references (the rest, e.g. BC-top-10% and the planner with
+# DCC's decoder, are in the metrics)
+DRAWN = [name for name in MEASURED if name in ("cdpc", "untrained_decoder", "bc", "expert", "bc_top_20", "sac_off_tr",
+                                               "sac_off_rm", "dcc", "cmd")]
+print(f"method stages at every value: {', '.join(ran)}" + (f"; not run yet: {', '.join(not_run)}" if not_run else ""))
+
+
 # %% [markdown]
 # ## Final returns at each value, and CDPC against each method, paired
 
 # %%
+def paired(gap) -> dict:
+    """A paired difference [seeds, initial states]: its crossed bootstrap, the states it wins, and
+    beside them a t-interval over the seeds' mean differences (with few seeds, the coarser check)."""
+    seed_mean, seed_low, seed_high = seed_t_interval(gap.mean(axis=1))
+    return {**dict(zip(("mean", "low", "high"), crossed_bootstrap(gap))), "seed_t_low": seed_low,
+            "seed_t_high": seed_high, "states_won": int((gap.mean(axis=0) > 0).sum()), "states": gap.shape[1]}
+
+
 rows, differences, curves, references = [], [], [], []
 for task in settings.tasks:
+    episodes_of = None  # every run of every value plays the same evaluation episodes: checked
     for value in values:
         at_value = task_files(task, value)
         returns = {name: returns_matrix(at_value, settings.seeds, stage, name) for name, stage in MEASURED.items()}
-        shapes = {matrix.shape for matrix in returns.values()}
-        if len(shapes) != 1:
-            raise ValueError(f"{task} at {settings.key} = {value}: the methods ran different episodes {shapes}")
+        for name, matrix in returns.items():
+            episodes_of = list(matrix.columns) if episodes_of is None else episodes_of
+            if list(matrix.columns) != episodes_of:
+                raise ValueError(f"{task} at {settings.key} = {value}: {name} ran evaluation episodes "
+                                 f"{list(matrix.columns)[:5]}…, not those of the others ({episodes_of[:5]}…)")
         cdpc = returns["cdpc"].to_numpy()
         for name, matrix in returns.items():
             rows.append({"task": task, "value": value, "method": name, "seeds": matrix.shape[0],
                          "episodes": matrix.shape[1], **dict(zip(("mean", "low", "high"),
                                                                  crossed_bootstrap(matrix.to_numpy())))})
             if name != "cdpc":
-                gap = cdpc - matrix.to_numpy()
                 differences.append({"task": task, "value": value, "method": name,
-                                    **dict(zip(("mean", "low", "high"), crossed_bootstrap(gap))),
-                                    "states_won": int((gap.mean(axis=0) > 0).sum()), "states": gap.shape[1]})
+                                    **paired(cdpc - matrix.to_numpy())})
         # what the value changes in CDPC itself: against the main study's runs, and the lowest value's
         for name, base in (("cdpc_at_main_value", current), ("cdpc_at_lowest_value", values[0])):
             if value != base:
-                gap = cdpc - returns_matrix(task_files(task, base), settings.seeds, "evaluate", "cdpc").to_numpy()
-                differences.append({"task": task, "value": value, "method": name,
-                                    **dict(zip(("mean", "low", "high"), crossed_bootstrap(gap))),
-                                    "states_won": int((gap.mean(axis=0) > 0).sum()), "states": gap.shape[1]})
+                base_cdpc = returns_matrix(task_files(task, base), settings.seeds, "evaluate", "cdpc").to_numpy()
+                differences.append({"task": task, "value": value, "method": name, **paired(cdpc - base_cdpc)})
         curve = pd.concat([StageResults(at_value, seed, "evaluate").read_curve() for seed in settings.seeds])
         curve = curve[curve["method"] == "cdpc"].groupby("iteration", as_index=False)["return_mean"].mean()
         curves.append(curve.assign(task=task, value=value))
-    if "cat_tr" not in MEASURED and (TaskFiles(root, task).metrics(settings.seeds[0]) / "cat_tr.json").exists():
+    if all(StageResults(TaskFiles(root, task), seed, "cat_tr").exists() for seed in settings.seeds):
         matrix = returns_matrix(TaskFiles(root, task), settings.seeds, "cat_tr", "cat_tr").to_numpy()
         references.append({"task": task, "method": "cat_tr", **dict(zip(("mean", "low", "high"),
                                                                         crossed_bootstrap(matrix)))})
@@ -142,7 +161,8 @@ display(differences.round(2))
 # %%
 episodes = int(summary["episodes"].iloc[0])
 seeds_text = f"{len(settings.seeds)} seed{'s' if len(settings.seeds) > 1 else ''}"
-note = f"mean of {seeds_text} × {episodes} evaluation episodes; band: {CROSSED_NOTE}"
+note = (f"mean of {seeds_text} × {episodes} evaluation episodes; band: {CROSSED_NOTE}"
+        + (f"\nnot run yet at every value: {', '.join(not_run)}" if not_run else ""))
 curve_note = f"validation episodes, mean of {seeds_text}"
 for task in settings.tasks:
     drawn = summary[(summary["task"] == task) & summary["method"].isin(DRAWN)]  # in MEASURED's order
@@ -158,11 +178,12 @@ write_text(files.outputs.summary(".csv"), pd.concat([summary.assign(kind="return
                                                      differences.assign(kind="cdpc_minus")]).to_csv(index=False))
 write_json(files.outputs.summary(".json"), {
     "sweep": sweep, "key": settings.key, "values": values, "main_value": current, "seeds": settings.seeds,
-    "episodes": episodes, "interval": note,
+    "episodes": episodes, "interval": f"{CROSSED_NOTE}", "method_stages": ran, "not_run": not_run,
     "returns": {task: {f"{value:g}": {r.method: {"mean": r.mean, "low": r.low, "high": r.high}
                                       for r in summary[(summary.task == task) & (summary.value == value)].itertuples()}
                        for value in values} for task in settings.tasks},
     "cdpc_minus": {task: {f"{value:g}": {r.method: {"mean": r.mean, "low": r.low, "high": r.high,
+                                                    "seed_t_low": r.seed_t_low, "seed_t_high": r.seed_t_high,
                                                     "states_won": r.states_won, "states": r.states}
                                          for r in differences[(differences.task == task)
                                                               & (differences.value == value)].itertuples()}

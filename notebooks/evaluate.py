@@ -38,7 +38,7 @@
 task = "reacher-3joints"
 seed = 0
 condition = ""  # a data sweep's condition SWEEP/VALUE (its own D_tar, cdpc.study.TaskFiles); "": the main study
-with_ablations = True  # the no-L_pref decoder and the CEM/MPPI planners (a data condition: CDPC alone)
+with_ablations = True  # the no-L_pref decoder and the CEM/MPPI planners (a data condition leaves them out)
 gamma = 0.99
 mpc = {"horizon": 20, "samples": 50, "noise_std": 0.05, "noise_on": "all", "iterations": 3, "elites": 5,
        "init_std": 0.05, "temperature": 1.0}

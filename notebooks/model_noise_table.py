@@ -42,7 +42,7 @@ from IPython.display import Markdown, display
 from cdpc import config, plots
 from cdpc.io import write_json, write_text
 from cdpc.paths import project_root
-from cdpc.results import StageResults
+from cdpc.results import returns_matrix
 from cdpc.statistics import CROSSED_NOTE, crossed_bootstrap
 from cdpc.study import ModelNoiseFiles, TaskFiles
 
@@ -69,10 +69,7 @@ def condition_returns(task: str, alpha: float) -> pd.DataFrame:
 
 def model_free_returns(task: str) -> pd.DataFrame:
     """SAC-Off-TR's final returns [seeds, initial states], seeds in the settings' order."""
-    table = pd.concat([StageResults(TaskFiles(root, task), seed, "sac_off_tr").read_returns().assign(seed=seed)
-                       for seed in settings.seeds])
-    return table[table["method"] == "sac_off_tr"].pivot(index="seed", columns="episode", values="return").loc[
-        settings.seeds]
+    return returns_matrix(TaskFiles(root, task), settings.seeds, "sac_off_tr", "sac_off_tr")
 
 
 # %% [markdown]

@@ -196,6 +196,18 @@ def test_a_profile_for_some_tasks_and_seeds_trains_only_their_experts():
     assert not any("HalfCheetah" in o or "IIWA" in o for o in overrides)
 
 
+def test_the_headline_is_the_gridworld_and_reacher_on_three_seeds():
+    """make headline: the default profile cut to seeds 0-2, and DVC told to run its two figure stages only."""
+    from cdpc import profiles
+
+    targets = ["gridworld", "cdpc_figures@reacher-3joints"]
+    assert f"HEADLINE := {' '.join(targets)}" in (ROOT / "Makefile").read_text()
+    command = profiles.dvc_command(ROOT, "default", targets, seeds=[0, 1, 2])
+    overrides = [command[i + 1] for i, arg in enumerate(command) if arg == "-S"]
+    assert command[-2:] == targets and "study.seeds=[0,1,2]" in overrides
+    assert all("seeds" in o for o in overrides)  # the default profile otherwise
+
+
 def test_a_profile_for_an_unknown_task_names_the_allowed_ones():
     from cdpc import profiles
 

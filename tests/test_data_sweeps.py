@@ -38,6 +38,15 @@ def test_every_data_sweep_needs_its_blocks(tmp_path):
         config.check_sweep_stages(params, pipeline, "params.yaml")
 
 
+def test_a_block_for_a_method_the_sweep_does_not_list_is_refused():
+    pipeline = yaml.safe_load((ROOT / "dvc.yaml").read_text())
+    pipeline["stages"]["expert_share_baselines"] = pipeline["stages"]["target_size_baselines"]
+    params = config.load(ROOT / "params.yaml")
+    with pytest.raises(config.ParamsError, match=r"stage expert_share_baselines, but data_sweeps.expert_share.methods "
+                                                 r"= \['evaluate'\] does not list baselines"):
+        config.check_sweep_stages(params, pipeline, "params.yaml")
+
+
 def test_a_condition_sets_its_key_and_cuts_the_study():
     params = config.load(ROOT / "params.yaml")
     condition = config.data_condition(params, "label_flips/0.2")
@@ -105,6 +114,10 @@ def test_under_a_condition_a_stage_gets_the_conditions_parameters():
         [f"reacher-3joints/{seed}/cdpc" for seed in params.data_sweeps["expert_share"].seeds]
     with pytest.raises(stage.StageError, match="stage 'cat_tr' takes no --condition"):
         stage.condition_run("cat_tr", stage.STAGES["cat_tr"], params, "expert_share/0.0")
+    with pytest.raises(stage.StageError, match="stage 'baselines' is not one data sweep expert_share runs"):
+        stage.condition_run("baselines", stage.STAGES["baselines"], params, "expert_share/0.0")
+    with pytest.raises(ValueError, match="expected SWEEP/VALUE"):
+        TaskFiles(ROOT, "reacher-3joints", "expert_share")
 
 
 def test_a_condition_item_outside_the_sweep_is_refused(project_copy):
