@@ -44,7 +44,7 @@ headline: $(STAMP)
 	$(CHECK_IDLE)
 	$(BIN)/cdpc-profile default --seeds 0 1 2 $(HEADLINE)
 
-## The test suite (smoke profile; both cores, pytest-xdist; 7.4-10.3 minutes on a 2-core AMD EPYC, 9-12.6 with the set-up: the VM's speed varies by day).
+## The test suite (smoke profile; both cores, pytest-xdist; 12.5 minutes on a 2-core AMD EPYC in session 13, 14.3 with the set-up).
 test: $(STAMP)
 	$(BIN)/python -m pytest -n 2 --maxschedchunk 1
 
