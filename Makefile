@@ -11,7 +11,7 @@ export PATH := $(abspath $(BIN)):$(PATH)
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: setup repro headline test lab smoke paper clean-venv
+.PHONY: setup repro repro-sequential headline test lab smoke paper clean-venv
 
 $(STAMP): pyproject.toml requirements.lock scripts/install_system_deps.sh scripts/jupyterlab-overrides.json
 	bash scripts/install_system_deps.sh
@@ -26,12 +26,18 @@ $(STAMP): pyproject.toml requirements.lock scripts/install_system_deps.sh script
 
 setup: $(STAMP)
 
-## The main job: the whole pipeline on the profile in params.yaml (default: laptop scale).
-## Checked first, each in one line: that no other DVC command runs here (DVC's own refusal
-## names one locked file, scripts/check_dvc_idle.py names the stages), then params.yaml (a bad
-## value stops before DVC, which fails unclearly on some, e.g. a string for a list).
+## The main job: the whole pipeline on the profile in params.yaml (default: laptop scale), its
+## independent stages at once on every core (cdpc.distributed: a local Ray engine, DVC running
+## each stage; `make repro-sequential` is plain `dvc repro`). Checked first, each in one line:
+## that no other DVC command runs here (DVC's own refusal names one locked file,
+## scripts/check_dvc_idle.py names the stages), then params.yaml (a bad value stops before DVC,
+## which fails unclearly on some, e.g. a string for a list).
 CHECK_IDLE := $(BIN)/python scripts/check_dvc_idle.py
 repro: $(STAMP)
+	$(CHECK_IDLE)
+	$(BIN)/python -m cdpc.config check
+	$(BIN)/python -m cdpc.distributed run
+repro-sequential: $(STAMP)
 	$(CHECK_IDLE)
 	$(BIN)/python -m cdpc.config check
 	$(BIN)/dvc repro

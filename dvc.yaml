@@ -6,6 +6,8 @@
 # The reward firewall: of the stages that read D_tar, only data_target (the teacher) and
 # sac_off_tr (SAC-Off-TR) read its stored rewards; the learners write the same bytes with those
 # rewards zeroed (tests/test_firewall_stages.py: models, decoder, baselines, dcc, cmd, naive_cdpc).
+# A stage's `meta` is read by the runners, never by DVC: default_minutes (stage.check_inputs) and,
+# for cdpc.distributed, cpus (default 1) and gpu (true: it uses a GPU where the engine has one).
 stages:
   gridworld:
     cmd: python -m cdpc.stage gridworld
@@ -56,7 +58,7 @@ stages:
     foreach: ${experts.source_steps}
     do:
       cmd: python -m cdpc.stage expert_source ${key}
-      meta: {default_minutes: 13}   # rough wall time, default profile (stage.check_inputs)
+      meta: {default_minutes: 13, gpu: true}   # rough wall time, default profile (stage.check_inputs); SAC uses a GPU where there is one (cdpc.distributed)
       deps:
         - notebooks/expert.py
         - cdpc/__init__.py
@@ -111,7 +113,7 @@ stages:
     foreach: ${experts.target_steps}
     do:
       cmd: python -m cdpc.stage expert_target ${key}
-      meta: {default_minutes: 15}   # rough wall time, default profile (stage.check_inputs)
+      meta: {default_minutes: 15, gpu: true}   # rough wall time, default profile (stage.check_inputs); SAC uses a GPU where there is one (cdpc.distributed)
       deps:
         - notebooks/expert.py
         - cdpc/__init__.py

@@ -3,6 +3,7 @@
     cdpc-profile smoke            # = dvc exp run -S gridworld.n_inits=20 -S ...
     cdpc-profile paper --dry-run  # print the command only
     cdpc-profile paper --tasks reacher-3joints --seeds 0   # part of a profile
+    cdpc-profile paper --write    # params.yaml := the profile, nothing run (for cdpc.distributed)
 
 A profile (profiles/<name>.yaml) overrides part of params.yaml. The merged params are
 validated first; then every value it changes goes to `dvc exp run` as a `-S key=value`,
@@ -21,6 +22,8 @@ import shlex
 import subprocess
 import sys
 from pathlib import Path
+
+import yaml
 
 from cdpc import config
 from cdpc.envs.pairs import PAIR_ENV_IDS, env_key, task_envs
@@ -94,11 +97,23 @@ def restrict(raw: dict, tasks: list[str] | None = None, seeds: list[int] | None 
     return out
 
 
+def merged_params(root: Path, profile: str, tasks: list[str] | None = None, seeds: list[int] | None = None) -> dict:
+    """params.yaml with the profile's overrides, cut to tasks and seeds: validated."""
+    merged = restrict(config.load_raw(root / "params.yaml", profile=profile), tasks, seeds)
+    config.parse(merged, source=f"params.yaml + profiles/{profile}.yaml")  # validate before running anything
+    return merged
+
+
+def write_params(root: Path, profile: str, tasks: list[str] | None = None, seeds: list[int] | None = None) -> None:
+    """params.yaml := the profile (its comments go; `git checkout params.yaml` brings them back)."""
+    merged = merged_params(root, profile, tasks, seeds)
+    (root / "params.yaml").write_text(yaml.safe_dump(merged, sort_keys=False))
+
+
 def dvc_command(root: Path, profile: str, extra: list[str] | None = None, tasks: list[str] | None = None,
                 seeds: list[int] | None = None) -> list[str]:
     base = config.load_raw(root / "params.yaml")
-    merged = restrict(config.load_raw(root / "params.yaml", profile=profile), tasks, seeds)
-    config.parse(merged, source=f"params.yaml + profiles/{profile}.yaml")  # validate before running anything
+    merged = merged_params(root, profile, tasks, seeds)
     command = [sys.executable, "-m", "dvc", "exp", "run"]  # the dvc of this environment
     for override in overrides(base, merged):
         command += ["-S", override]
@@ -111,10 +126,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--dry-run", action="store_true", help="print the dvc command, run nothing")
     parser.add_argument("--tasks", nargs="+", metavar="TASK", help="only these tasks (and their envs' experts)")
     parser.add_argument("--seeds", nargs="+", type=int, metavar="SEED", help="only these learning seeds")
+    parser.add_argument("--write", action="store_true",
+                        help="write the profile into params.yaml and run nothing (then: python -m cdpc.distributed run)")
     args, extra = parser.parse_known_args(argv)
     root = project_root()
 
     def launch() -> int:
+        if args.write:
+            write_params(root, args.profile, args.tasks, args.seeds)
+            print(f"params.yaml := profiles/{args.profile}.yaml (git checkout params.yaml to undo)")
+            return 0
         command = dvc_command(root, args.profile, extra, args.tasks, args.seeds)
         print("$ dvc", shlex.join(command[3:]), flush=True)
         return 0 if args.dry_run else subprocess.run(command, cwd=root).returncode

@@ -36,7 +36,7 @@ from cdpc import config
 matplotlib.use("Agg")
 
 ROOT = Path(__file__).resolve().parents[1]
-PROJECT_FILES = ["dvc.yaml", "profiles", "notebooks", "cdpc", ".dvc/config"]
+PROJECT_FILES = ["dvc.yaml", "profiles", "notebooks", "cdpc", ".dvc/config", ".gitignore", ".dvcignore"]
 
 
 def make_project_copy(dest: Path, profile: str = "smoke", overrides: dict | None = None) -> Path:
@@ -108,13 +108,14 @@ def dvc(project: Path, *args: str) -> str:
 
 @dataclasses.dataclass(frozen=True)
 class SmokePipeline:
-    """A git repository holding a project copy on the smoke profile, after one `dvc repro`.
+    """A git repository holding a project copy on the smoke profile, built by the parallel runner.
 
     Its Fig. 4 shows one pair (tests/test_morphologies.py renders one of each family).
     """
 
     root: Path
-    repro_log: str  # that repro's output: which stages ran
+    repro_log: str  # the runner's output: which stages ran
+    work_dir: Path  # the runner's: its DVC remote holds every stage's cached outputs
 
     def copy(self, dest: Path) -> Path:
         """A copy of its own to change (the build itself is shared: read it, never write to it)."""
@@ -131,18 +132,30 @@ def git_init(project: Path) -> Path:
     return project
 
 
-def _build_smoke_pipeline(project: Path) -> str:
+def run_distributed(project: Path, *args: str) -> subprocess.CompletedProcess:
+    """`python -m cdpc.distributed ARGS` in `project` (the stages' `python` is this environment's)."""
+    path = f"{os.path.dirname(sys.executable)}{os.pathsep}{os.environ['PATH']}"
+    return subprocess.run([sys.executable, "-m", "cdpc.distributed", *args], cwd=project, capture_output=True,
+                          text=True, env={**os.environ, "PATH": path})
+
+
+def _build_smoke_pipeline(project: Path, work_dir: Path) -> str:
+    """The smoke pipeline as the README's `make repro` builds it: every stage on a local Ray engine
+    of two workers, collected into `project` (the runner's own tests: tests/test_distributed.py)."""
     make_project_copy(project, profile="smoke")
     morphologies = project / "notebooks" / "morphologies.py"
     text = morphologies.read_text()
     assert 'pairs = "all"' in text, "the morphologies notebook's parameters cell changed: update this"
     morphologies.write_text(text.replace('pairs = "all"', 'pairs = ["reacher-3joints"]'))
-    return dvc(git_init(project), "repro")
+    result = run_distributed(git_init(project), "run", "--workers", "2", "--work-dir", str(work_dir),
+                             "--remote", str(work_dir / "remote"))  # a folder remote, as on a cluster
+    assert result.returncode == 0, result.stdout[-4000:] + result.stderr[-4000:]
+    return result.stdout + result.stderr
 
 
 @pytest.fixture(scope="session")
 def smoke_pipeline(tmp_path_factory) -> SmokePipeline:
-    """The whole smoke pipeline, run once by `dvc repro` for every test of the session (~5 min).
+    """The whole smoke pipeline, run once by the parallel runner for every test of the session.
 
     Under pytest-xdist the workers share it: the first to ask builds it under a file lock, the
     other waits for it (the tests that read it are collected last, see LONG_TESTS). A failed
@@ -151,18 +164,19 @@ def smoke_pipeline(tmp_path_factory) -> SmokePipeline:
     base = tmp_path_factory.getbasetemp()
     shared = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base  # parent: this session's, all workers'
     root, log, failure = shared / "smoke_pipeline", shared / "smoke_pipeline.log", shared / "smoke_pipeline.failed"
+    work_dir = shared / "smoke_pipeline_runner"
     with open(shared / "smoke_pipeline.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         if failure.exists():
             pytest.fail(f"the smoke pipeline failed to build (in another worker): {failure.read_text()[-2000:]}")
         if not log.exists():
             try:
-                log_text = _build_smoke_pipeline(root)
+                log_text = _build_smoke_pipeline(root, work_dir)
             except BaseException as err:
                 failure.write_text(f"{type(err).__name__}: {err}")
                 raise
             log.write_text(log_text)
-    return SmokePipeline(root, log.read_text())
+    return SmokePipeline(root, log.read_text(), work_dir)
 
 
 # The longest tests are collected first, in this order, and the tests that read the shared

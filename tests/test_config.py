@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import shutil
 
 import pytest
 import yaml
@@ -175,6 +176,19 @@ def test_profile_command_passes_every_override_to_dvc():
     assert not any(o.startswith("study.tasks") for o in overrides)  # unchanged values are not passed
     assert "experts.target_steps.Reacher-3joints-v0=300" in overrides
     assert "~experts.target_steps.Reacher-4joints-v0" in overrides  # a profile chooses its envs
+
+
+def test_a_profile_written_into_params_is_what_dvc_exp_would_run(tmp_path):
+    """cdpc-profile smoke --write (for cdpc.distributed): params.yaml becomes the merged profile."""
+    from cdpc import profiles
+
+    for name in ("params.yaml", "profiles"):
+        (shutil.copytree if (ROOT / name).is_dir() else shutil.copy)(ROOT / name, tmp_path / name)
+    profiles.write_params(tmp_path, "smoke", seeds=[0])
+    assert config.load_raw(tmp_path / "params.yaml") == profiles.merged_params(ROOT, "smoke", seeds=[0])
+    assert config.load(tmp_path / "params.yaml").gridworld.n_inits == 20
+    with pytest.raises(config.ParamsError, match="--tasks: unknown task 'nope'"):
+        profiles.write_params(tmp_path, "smoke", tasks=["nope"])
 
 
 def test_a_profile_for_some_tasks_and_seeds_trains_only_their_experts():

@@ -71,7 +71,8 @@ def test_a_dead_process_lock_is_ignored(tmp_path):
 
 
 def test_the_make_targets_check_before_dvc_starts():
-    for target, starter in (("repro", "dvc repro"), ("smoke", "cdpc-profile smoke"), ("paper", "cdpc-profile paper")):
+    for target, starter in (("repro", "cdpc.distributed run"), ("repro-sequential", "dvc repro"),
+                            ("smoke", "cdpc-profile smoke"), ("paper", "cdpc-profile paper")):
         dry = subprocess.run(["make", "-n", "-C", str(ROOT), target], capture_output=True, text=True,
                              check=True).stdout.splitlines()
         position = next(i for i, line in enumerate(dry) if line.rstrip().endswith(starter))

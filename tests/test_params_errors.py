@@ -309,13 +309,14 @@ def test_check_cli_prints_one_line_and_exits_2(tmp_path, case):
 
 def test_make_repro_checks_params_before_dvc():
     lines = (ROOT / "Makefile").read_text().splitlines()
-    recipe = []
-    for line in lines[lines.index("repro: $(STAMP)") + 1:]:
-        if not line.startswith("\t"):
-            break
-        recipe.append(line.strip())
-    # the lock check (tests/test_dvc_idle.py), then the params, then DVC
-    assert recipe == ["$(CHECK_IDLE)", "$(BIN)/python -m cdpc.config check", "$(BIN)/dvc repro"]
+    for target, starter in (("repro", "$(BIN)/python -m cdpc.distributed run"), ("repro-sequential", "$(BIN)/dvc repro")):
+        recipe = []
+        for line in lines[lines.index(f"{target}: $(STAMP)") + 1:]:
+            if not line.startswith("\t"):
+                break
+            recipe.append(line.strip())
+        # the lock check (tests/test_dvc_idle.py), then the params, then DVC (itself, or through the runner)
+        assert recipe == ["$(CHECK_IDLE)", "$(BIN)/python -m cdpc.config check", starter], target
 
 
 @pytest.fixture

@@ -197,8 +197,11 @@ def test_a_profile_round_trip_republishes_the_expert(smoke_pipeline, tmp_path):
     """smoke -> other SAC settings -> smoke: the last run publishes smoke's finished expert again."""
     import yaml
 
-    project = smoke_pipeline.copy(tmp_path / "project")  # its expert trained on the smoke profile
+    project = smoke_pipeline.copy(tmp_path / "project")
     expert_stage = ("expert_target", "Reacher-3joints-v0")
+    # Trained here on the smoke profile: the parallel runner that built the copy trained it in a
+    # checkout of its own, whose store of finished runs went with the checkout.
+    stage.run(*expert_stage, root=project)
     smoke = snapshot(project, folders=("data/experts", "metrics/experts"))
     params = yaml.safe_load((project / "params.yaml").read_text())
     original = (project / "params.yaml").read_text()

@@ -127,7 +127,7 @@ def test_dvc_repro_is_incremental(smoke_pipeline, tmp_path):
     first = smoke_pipeline.repro_log
     for name in (*CORE_STAGES, *CDPC_STAGES, *SWEEP_STAGES, *SWEEP_FIGURES, *PLANNING_ANALYSES, *ANALYSIS_FIGURES,
                  *DATA_SWEEP_STAGES, *DATA_SWEEP_FIGURES, "claims", "morphologies"):
-        assert f"Running stage '{name}'" in first, name
+        assert f"Ran stage '{name}'" in first, name
     built = smoke_pipeline.root
     for fig in ("fig6_decoder_performance", "fig6_decoder_performance_all", "fig7_without_preferences",
                 "fig8_preference_accuracy", "fig8_preference_accuracy_all", "fig12_naive_cdpc", "planners"):

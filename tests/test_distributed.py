@@ -1,0 +1,170 @@
+"""The parallel runner (cdpc.distributed): Ray runs the stages, DVC does their work.
+
+The shared smoke pipeline is itself built by the runner on a local engine of two workers with a
+local-folder DVC remote (conftest.py); tests/test_stages.py checks that a plain `dvc repro`
+afterwards recomputes nothing. Here: its workspace is what a sequential run gives, a killed
+worker is retried and its stage resumes, a failed stage is reported while the others go on,
+and a rerun finishes the rest only.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import psutil
+import yaml
+
+from cdpc import distributed
+from conftest import dvc, run_distributed
+
+
+def lock_entry(project: Path, address: str) -> dict:
+    return yaml.safe_load((project / "dvc.lock").read_text())["stages"][address]
+
+
+def output_hashes(entry: dict) -> dict[str, str]:
+    """An entry's outputs and their hashes, less the executed notebooks (they hold run times)."""
+    return {out["path"]: out.get("md5") for out in entry["outs"] if not out["path"].endswith(".ipynb")}
+
+
+def file_hashes(root: Path, folders=("metrics", "figures")) -> dict[str, str]:
+    return {str(path.relative_to(root)): hashlib.sha256(path.read_bytes()).hexdigest()
+            for folder in folders for path in sorted((root / folder).rglob("*")) if path.is_file()}
+
+
+def test_the_runner_leaves_the_workspace_clean(smoke_pipeline):
+    """Every stage collected: dvc.lock records each, `dvc status` is clean, no checkout is left."""
+    assert "Data and pipelines are up to date." in dvc(smoke_pipeline.root, "status")
+    stages = yaml.safe_load((smoke_pipeline.root / "dvc.lock").read_text())["stages"]
+    assert len(stages) == smoke_pipeline.repro_log.count("Ran stage '")
+    assert not any((smoke_pipeline.work_dir / "checkouts").iterdir())  # removed once pushed
+    # Each notebook stage's wall time reached the workspace's log, as if it had run there.
+    timed = {line.split(",")[0] for line in (smoke_pipeline.root / ".cdpc" / "stage_times.csv").read_text().splitlines()[1:]}
+    assert timed == {name for name in stages if not name.startswith("task_inputs@")}  # cdpc.study inputs: no log
+    assert "| running: " in smoke_pipeline.repro_log and " waiting, " in smoke_pipeline.repro_log  # the live view
+
+
+def test_collect_brings_a_finished_run_into_a_workspace(smoke_pipeline, tmp_path):
+    """The cluster's step 5: a workspace without a stage's results gets them from the work dir and the remote."""
+    project = smoke_pipeline.copy(tmp_path / "project")
+    stage = "claims"
+    entry = lock_entry(project, stage)
+    outputs = {out["path"]: (project / out["path"]).read_bytes() for out in entry["outs"] if (project / out["path"]).is_file()}
+    lock = yaml.safe_load((project / "dvc.lock").read_text())
+    del lock["stages"][stage]
+    (project / "dvc.lock").write_text(yaml.safe_dump(lock, sort_keys=False))
+    for path in outputs:
+        (project / path).unlink()
+    assert stage in dvc(project, "status", stage)
+    collected = run_distributed(project, "collect", "--work-dir", str(smoke_pipeline.work_dir),
+                                "--remote", str(smoke_pipeline.work_dir / "remote"))
+    assert collected.returncode == 0, collected.stderr[-3000:]
+    assert collected.stdout.startswith(f"collected {len(lock['stages']) + 1} stages of run ")
+    assert lock_entry(project, stage) == entry
+    assert {path: (project / path).read_bytes() for path in outputs} == outputs
+    assert "Data and pipelines are up to date." in dvc(project, "status")
+
+
+def test_a_sequential_rerun_gives_the_same_outputs(smoke_pipeline, tmp_path):
+    """`dvc repro --force` of runner-built stages, one after the other, rewrites the same bytes."""
+    project = smoke_pipeline.copy(tmp_path / "project")
+    before = file_hashes(project)
+    stages = ("cdpc_figures@reacher-3joints", "candidate_ranking_figure@reacher-3joints", "claims")
+    entries = {stage: output_hashes(lock_entry(project, stage)) for stage in stages}
+    for stage in stages:
+        dvc(project, "repro", "--force", "--single-item", stage)
+    assert file_hashes(project) == before
+    assert {stage: output_hashes(lock_entry(project, stage)) for stage in stages} == entries
+
+
+def test_a_killed_worker_is_retried_and_its_stage_resumes(smoke_pipeline, tmp_path):
+    """SIGKILL of the Ray worker mid-training: the retry resumes from the checkpoint, same outputs."""
+    project = smoke_pipeline.copy(tmp_path / "project")
+    stage = "expert_target@Reacher-3joints-v0"
+    before = lock_entry(project, stage)
+    for out in before["outs"]:  # as on a machine without them: the stage must run
+        distributed._remove(project / out["path"])
+    shutil.rmtree(project / ".cdpc" / "experts", ignore_errors=True)
+    work = tmp_path / "work"
+    checkout = work / "checkouts" / "expert_target__Reacher-3joints-v0"
+    runner = subprocess.Popen([sys.executable, "-m", "cdpc.distributed", "run", "--workers", "1", "--work-dir",
+                               str(work), stage], cwd=project, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                              text=True)
+    deadline = time.time() + 240
+    while not list((checkout / ".cdpc" / "experts").rglob("state.json")):  # its first checkpoint
+        assert runner.poll() is None and time.time() < deadline, "no checkpoint before the stage ended"
+        time.sleep(0.05)
+    attempt = json.loads((checkout / ".cdpc" / "distributed-attempt.json").read_text())
+    psutil.Process(attempt["pgid"]).parent().kill()  # the Ray worker that runs the task
+    output, _ = runner.communicate(timeout=300)
+    assert runner.returncode == 0, output[-3000:]
+    assert f"Ran stage '{stage}'" in output
+    assert output_hashes(lock_entry(project, stage)) == output_hashes(before)
+    executed = (project / "data" / "notebooks" / "expert_target" / "Reacher-3joints-v0.ipynb").read_text()
+    resumed = int(executed.split("resumed_from_step=")[1].split(",")[0].split(")")[0])
+    assert resumed > 0  # the retry went on from a checkpoint
+    assert "Data and pipelines are up to date." in dvc(project, "status", stage)
+
+
+def test_a_failed_stage_is_reported_and_a_rerun_finishes_the_rest(smoke_pipeline, tmp_path):
+    project = smoke_pipeline.copy(tmp_path / "project")
+    figures_notebook = project / "notebooks" / "model_noise_table.py"  # claims reads it
+    original = figures_notebook.read_text()
+    figures_notebook.write_text(original + "\n# %%\nraise RuntimeError('planted failure')\n")
+    for stale in ("morphologies", "claims"):  # changes that make the stages stale
+        notebook = project / "notebooks" / f"{stale}.py"
+        notebook.write_text(notebook.read_text() + "\n# a comment\n")
+    work = tmp_path / "work"
+    entry_before = lock_entry(project, "model_noise_table")
+    failed = run_distributed(project, "run", "--workers", "2", "--work-dir", str(work), "claims", "morphologies")
+    assert failed.returncode == 1
+    log = work / "logs" / "model_noise_table.log"
+    assert "FAILED stage 'model_noise_table'" in failed.stdout + failed.stderr
+    assert str(log) in failed.stdout + failed.stderr and "planted failure" in log.read_text()
+    assert "Ran stage 'morphologies'" in failed.stdout + failed.stderr  # independent: it went on
+    assert "Ran stage 'claims'" not in failed.stdout + failed.stderr  # it reads the failed stage
+    assert "claims: not started" in failed.stdout
+    # Nothing of the failed run left its checkout: no pack, no result, the workspace's entry as it was
+    # (its outputs are pushed only after DVC has committed a successful run).
+    assert not list((work / "packs").glob("model_noise_table*")) and not list((work / "runs").rglob("model_noise_table.json"))
+    assert lock_entry(project, "model_noise_table") == entry_before
+    figures_notebook.write_text(original + "\n# the failure, fixed\n")
+    rerun = run_distributed(project, "run", "--workers", "2", "--work-dir", str(work), "claims", "morphologies")
+    assert rerun.returncode == 0, rerun.stdout[-3000:] + rerun.stderr[-3000:]
+    ran = {line.split("'")[1] for line in rerun.stdout.splitlines() + rerun.stderr.splitlines()
+           if line.startswith("Ran stage '")}
+    assert ran == {"model_noise_table", "claims"}
+    assert "Data and pipelines are up to date." in dvc(project, "status")
+
+
+def test_bad_arguments_are_refused_before_anything_runs(smoke_pipeline, tmp_path):
+    project = smoke_pipeline.copy(tmp_path / "project")
+    zero = run_distributed(project, "run", "--workers", "0")
+    assert zero.returncode == 2 and "--workers must be at least 1, got 0" in zero.stderr
+    unknown = run_distributed(project, "run", "--remote", "nowhere")
+    assert unknown.returncode != 0 and "--remote 'nowhere': no such DVC remote here" in unknown.stderr
+    assert not (project / ".cdpc" / "distributed").exists()
+
+
+def test_plan_orders_each_stage_after_what_it_reads():
+    plan = distributed.Plan(upstream={"c": {"a", "b"}, "b": {"a"}, "a": set(), "d": set()}, reads={},
+                            stale={"a"}, resources={}, lock={})
+    order = plan.order()
+    assert order.index("a") < order.index("b") < order.index("c") and sorted(order) == ["a", "b", "c", "d"]
+
+
+def test_a_rerun_stage_whose_outputs_did_not_change_spares_its_readers():
+    entry = {"outs": [{"path": "data/x", "md5": "1"}, {"path": "data/log.ipynb", "md5": "1"}]}
+    new_log = {"outs": [{"path": "data/x", "md5": "1"}, {"path": "data/log.ipynb", "md5": "2"}]}
+    new_x = {"outs": [{"path": "data/x", "md5": "2"}, {"path": "data/log.ipynb", "md5": "1"}]}
+    assert not distributed._outputs_changed({"entry": entry}, entry, {"data/x"})
+    assert not distributed._outputs_changed({"entry": new_log}, entry, {"data/x"})  # a file it does not read
+    assert distributed._outputs_changed({"entry": new_x}, entry, {"data/x"})
+    assert distributed._outputs_changed({"entry": new_x}, entry, {"data"})  # a folder that holds it
+    assert distributed._outputs_changed({"entry": entry}, None, {"data/x"})
