@@ -145,6 +145,7 @@ class Plan:
     upstream: dict[str, set[str]]  # stage -> the stages whose outputs it reads (within the run)
     reads: dict[str, set[str]]  # stage -> the paths it depends on
     stale: set[str]  # not up to date in the workspace
+    cached: dict[str, set[str]]  # stage -> its outputs in DVC's cache (the others are files git keeps)
     resources: dict[str, dict]  # stage -> {"num_cpus": .., "num_gpus": ..}
     lock: dict[str, dict]  # the workspace's dvc.lock entries when the run started
 
@@ -157,6 +158,24 @@ class Plan:
                     placed.add(stage)
                     order.append(stage)
         return order
+
+    def task(self, stage: str) -> "StageTask":
+        reads = sorted(self.upstream[stage])
+        pull = [up for up in reads if any(_depends_on(self.reads[stage], out) for out in self.cached[up])]
+        return StageTask(stage, stage in self.stale, frozenset(self.reads[stage]), self.lock.get(stage),
+                         {up: self.lock.get(up) for up in reads}, pull)
+
+
+@dataclasses.dataclass(frozen=True)
+class StageTask:
+    """What a worker is told of its stage, beside the results of the stages it reads."""
+
+    address: str
+    stale: bool  # not up to date in the workspace when the run started
+    reads: frozenset[str]  # the paths it depends on
+    entry: dict | None  # its dvc.lock entry when the run started
+    before: dict[str, dict | None]  # the dvc.lock entries of the stages it reads, when the run started
+    pull: list[str]  # the stages whose cached outputs it reads: pulled into its checkout
 
 
 def plan(workspace: Path, targets: list[str], remote: dict, gpus_available: bool) -> Plan:
@@ -186,7 +205,8 @@ def plan(workspace: Path, targets: list[str], remote: dict, gpus_available: bool
                                        "num_gpus": 1.0 if meta.get("gpu") and gpus_available else 0.0}
     lock_path = workspace / LOCK_FILE
     lock = (load_yaml(str(lock_path)) or {}).get("stages", {}) if lock_path.exists() else {}
-    return Plan(upstream, reads, set(changed) & set(upstream), resources, dict(lock))
+    cached = {stage.addressing: {str(out.def_path) for out in stage.outs if out.use_cache} for stage in chosen}
+    return Plan(upstream, reads, set(changed) & set(upstream), cached, resources, dict(lock))
 
 
 def push_up_to_date(workspace: Path, stages: list[str], remote: dict) -> None:
@@ -203,7 +223,8 @@ def receive(root: Path, results: list[dict], remote: dict) -> None:
     repo = _repo(root, remote)
     with repo.lock:  # no DVC command of the user's edits dvc.lock meanwhile
         _merge_entries(root, results)
-    _bring_outputs(repo, root, results)
+    _pull(repo, [result["address"] for result in results if result["cached"]])
+    _unpack(root, results)
     _add_times(root, [result["times"] for result in results])
 
 
@@ -227,9 +248,14 @@ def _merge_entries(root: Path, results: list[dict]) -> None:
             stages[result["address"]] = result["entry"]
 
 
-def _bring_outputs(repo, root: Path, results: list[dict]) -> None:
-    """Their cached outputs pulled from the remote, their uncached ones unpacked."""
-    repo.pull(targets=[result["address"] for result in results], force=True)
+def _pull(repo, stages: list[str]) -> None:
+    """The stages' cached outputs from the remote (DVC parses its files once per target: slow)."""
+    if stages:
+        repo.pull(targets=stages, force=True)
+
+
+def _unpack(root: Path, results: list[dict]) -> None:
+    """The finished stages' uncached outputs (figures, metrics), from their packs."""
     for result in results:
         for path in result["uncached"]:
             _remove(root / path)
@@ -244,29 +270,32 @@ def _remove(path: Path) -> None:
         path.unlink()
 
 
+def _depends_on(reads: set[str], path: str) -> bool:
+    """Whether dependencies `reads` take in output `path`: it, a folder that holds it, or a file in it."""
+    return any(path == dep or path.startswith(dep.rstrip("/") + "/") or dep.startswith(path.rstrip("/") + "/")
+               for dep in reads)
+
+
 def _outputs_changed(result: dict, before: dict | None, reads: set[str]) -> bool:
     """Whether the outputs of a rerun stage that a reader `reads` differ from dvc.lock's before the run."""
-    def read(path: str) -> bool:  # a dependency may be an output, a folder of outputs or a file in one
-        return any(path == dep or path.startswith(dep.rstrip("/") + "/") or dep.startswith(path.rstrip("/") + "/")
-                   for dep in reads)
-
     def outs(entry):
-        return sorted(json.dumps(out, sort_keys=True) for out in (entry or {}).get("outs", []) if read(out["path"]))
+        return sorted(json.dumps(out, sort_keys=True) for out in (entry or {}).get("outs", [])
+                      if _depends_on(reads, out["path"]))
     return outs(result["entry"]) != outs(before)
 
 
 # --- the worker's side ----------------------------------------------------------------------
 
-def run_stage(settings: Settings, commit: str, address: str, stale: bool, before: dict, reads: set[str], env: dict,
-              *upstream: dict | None) -> dict | None:
+def run_stage(settings: Settings, commit: str, stage: StageTask, env: dict, *upstream: dict | None) -> dict | None:
     """One stage in its checkout (a Ray task): the result `receive` takes, None if it need not run.
 
     Ray starts it once the tasks of the stages it reads have ended: `upstream` are their results
-    (None for one that did not run). It runs if it was stale, or if outputs it reads changed
-    (`before`: their dvc.lock entries when the run started).
+    (None for one that did not run). It runs if it was stale, or if outputs it reads changed.
     """
+    address = stage.address
     inputs = [result for result in upstream if result is not None]
-    if not stale and not any(_outputs_changed(result, before.get(result["address"]), reads) for result in inputs):
+    if not stage.stale and not any(_outputs_changed(result, stage.before.get(result["address"]), stage.reads)
+                                   for result in inputs):
         return None
     checkout = settings.checkout(address)
     _stop_earlier_attempt(checkout)
@@ -280,7 +309,8 @@ def run_stage(settings: Settings, commit: str, address: str, stale: bool, before
     job = checkout / ".cdpc" / "distributed-job.json"
     job.parent.mkdir(parents=True, exist_ok=True)
     result_file = settings.result(commit, address)
-    job.write_text(json.dumps({"address": address, "inputs": inputs, "remote": settings.remote,
+    job.write_text(json.dumps({"address": address, "lock": _checkout_lock(stage, inputs), "inputs": inputs,
+                               "pull": stage.pull, "remote": settings.remote,
                                "pack": str(settings.pack(address)), "result": str(result_file)}))
     log = settings.log(address)
     log.parent.mkdir(parents=True, exist_ok=True)
@@ -331,6 +361,19 @@ def _stop_earlier_attempt(checkout: Path, patience_s: float = 60.0) -> None:
     attempt.unlink()
 
 
+def _checkout_lock(stage: StageTask, inputs: list[dict]) -> dict:
+    """The dvc.lock of a stage's checkout: its entry and those of the stages it reads, no more.
+
+    DVC parses the whole of dvc.lock for each target it collects (~1-2 s for the study's 125 KB,
+    several times per stage); DVC needs no other entry to run, pull and push this stage.
+    """
+    stages = {up: entry for up, entry in stage.before.items() if entry}  # as in the workspace
+    stages.update({result["address"]: result["entry"] for result in inputs})  # rerun in this run
+    if stage.entry:
+        stages[stage.address] = stage.entry
+    return {"schema": "2.0", "stages": stages}
+
+
 def _lines(path: Path) -> list[str]:
     return path.read_text().splitlines() if path.exists() else []
 
@@ -342,7 +385,7 @@ def _last_line(log: Path) -> str:
 
 def _stage_in_checkout(job_file: Path) -> None:
     """The worker's subprocess, in the checkout: inputs in, `dvc repro -s`, outputs out (one DVC index)."""
-    from dvc.utils.serialize import load_yaml
+    from dvc.utils.serialize import dump_yaml, load_yaml
 
     job = json.loads(job_file.read_text())
     root, address, clock = Path.cwd(), job["address"], time.time()
@@ -358,17 +401,16 @@ def _stage_in_checkout(job_file: Path) -> None:
         clock = time.time()
 
     signal.signal(signal.SIGTERM, stop)
-    if job["inputs"]:
-        _merge_entries(root, job["inputs"])  # before DVC reads dvc.lock
+    dump_yaml(str(root / LOCK_FILE), job["lock"])  # before DVC reads it
     repo = _repo(root, job["remote"])
-    if job["inputs"]:
-        _bring_outputs(repo, root, job["inputs"])
+    _pull(repo, job["pull"])  # of every stage it reads: the snapshot's dvc.lock has those that did not rerun
+    _unpack(root, job["inputs"])  # the snapshot's git files have those of the others
     took("inputs")
     ran = repo.reproduce(targets=[address], single_item=True)  # [] if a killed attempt had finished it
     took("dvc repro")
     repo.push(targets=[address])
-    (stage,) = ran or repo.stage.collect(address)
-    uncached = sorted(str(out.def_path) for out in stage.outs if not out.use_cache)
+    (done,) = ran or repo.stage.collect(address)
+    uncached = sorted(str(out.def_path) for out in done.outs if not out.use_cache)
     pack = Path(job["pack"])
     pack.parent.mkdir(parents=True, exist_ok=True)
     partial = pack.with_name(pack.name + ".partial")
@@ -381,7 +423,8 @@ def _stage_in_checkout(job_file: Path) -> None:
     result = Path(job["result"])
     result.parent.mkdir(parents=True, exist_ok=True)
     result.with_suffix(".partial").write_text(json.dumps(
-        {"address": address, "entry": entry, "uncached": uncached, "pack": str(pack),
+        {"address": address, "entry": entry, "cached": any(out.use_cache for out in done.outs),
+         "uncached": uncached, "pack": str(pack),
          "times": _lines(root / TIMES_FILE)}))  # every attempt's, a killed one's too
     os.replace(result.with_suffix(".partial"), result)
     took("push and pack")
@@ -405,15 +448,17 @@ def run(workspace: Path, targets: list[str], settings: Settings, address: str | 
     if address:
         ray.init(address=address, logging_level="warning", log_to_driver=False)
     else:
-        ray.init(num_cpus=workers or os.cpu_count(), include_dashboard=False, logging_level="warning",
-                 log_to_driver=False)
+        # "local": an engine of its own, even where a cluster runs on this machine (ray.init joins that).
+        ray.init(address="local", num_cpus=workers or os.cpu_count(), include_dashboard=False,
+                 logging_level="warning", log_to_driver=False)
     try:
         gpus = ray.cluster_resources().get("GPU", 0) > 0
         the_plan = plan(workspace, targets, settings.remote, gpus)
         commit = snapshot(workspace, settings)
         (settings.work_dir / "runs" / commit).mkdir(parents=True, exist_ok=True)
         (settings.work_dir / "runs" / "latest").write_text(commit)
-        push_up_to_date(workspace, sorted(set(the_plan.upstream) - the_plan.stale), settings.remote)
+        push_up_to_date(workspace, sorted(stage for stage, outs in the_plan.cached.items()
+                                      if outs and stage not in the_plan.stale), settings.remote)
         return _drive(ray, tqdm, workspace, the_plan, settings, commit)
     finally:
         ray.shutdown()
@@ -432,8 +477,7 @@ def _drive(ray, tqdm, workspace: Path, the_plan: Plan, settings: Settings, commi
             refs[stage] = None
             continue
         refs[stage] = task.options(name=stage, **the_plan.resources[stage]).remote(
-            settings, commit, stage, stage in the_plan.stale, {up: the_plan.lock.get(up) for up in reads},
-            the_plan.reads[stage], env, *(refs[up] for up in reads))
+            settings, commit, the_plan.task(stage), env, *(refs[up] for up in reads))
     pending = {ref: stage for stage, ref in refs.items() if ref is not None}
     finished: dict[str, dict | None] = {stage: None for stage, ref in refs.items() if ref is None}  # None: not run
     failed: dict[str, str] = {}

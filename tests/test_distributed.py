@@ -143,6 +143,20 @@ def test_a_failed_stage_is_reported_and_a_rerun_finishes_the_rest(smoke_pipeline
     assert "Data and pipelines are up to date." in dvc(project, "status")
 
 
+def test_a_stale_stage_gets_the_cached_outputs_of_an_up_to_date_one_it_reads(smoke_pipeline, tmp_path):
+    """Its checkout pulls them from the remote (here the default: the workspace's own DVC cache)."""
+    project = smoke_pipeline.copy(tmp_path / "project")
+    stage = "data_source@Reacher-obsreward-v0"  # reads the source expert, which is up to date
+    before = output_hashes(lock_entry(project, stage))
+    notebook = project / "notebooks" / "source_data.py"
+    notebook.write_text(notebook.read_text() + "\n# a comment\n")
+    result = run_distributed(project, "run", "--workers", "1", "--work-dir", str(tmp_path / "work"), stage)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    assert f"Ran stage '{stage}'" in result.stdout + result.stderr and "1 stages ran, 1 were up to date" in result.stdout
+    assert output_hashes(lock_entry(project, stage)) == before
+    assert "Data and pipelines are up to date." in dvc(project, "status", stage)
+
+
 def test_bad_arguments_are_refused_before_anything_runs(smoke_pipeline, tmp_path):
     project = smoke_pipeline.copy(tmp_path / "project")
     zero = run_distributed(project, "run", "--workers", "0")
@@ -154,7 +168,7 @@ def test_bad_arguments_are_refused_before_anything_runs(smoke_pipeline, tmp_path
 
 def test_plan_orders_each_stage_after_what_it_reads():
     plan = distributed.Plan(upstream={"c": {"a", "b"}, "b": {"a"}, "a": set(), "d": set()}, reads={},
-                            stale={"a"}, resources={}, lock={})
+                            stale={"a"}, cached={}, resources={}, lock={})
     order = plan.order()
     assert order.index("a") < order.index("b") < order.index("c") and sorted(order) == ["a", "b", "c", "d"]
 
