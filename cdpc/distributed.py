@@ -229,12 +229,14 @@ def receive(root: Path, results: list[dict], remote: dict) -> None:
 
 
 def _add_times(root: Path, logs: list[list[str]]) -> None:
-    """The checkouts' stage-time logs (header, rows) appended to root's, as if the stages had run here."""
+    """The checkouts' stage-time logs (header, rows) appended to root's, as if the stages had run
+    here; a row it has already (`collect` after `run`) is not added again."""
     path = root / TIMES_FILE
     path.parent.mkdir(parents=True, exist_ok=True)
     for lines in (log for log in logs if log):
+        have = set(_lines(path))
         with path.open("a") as out:
-            out.writelines(f"{line}\n" for line in (lines if out.tell() == 0 else lines[1:]))
+            out.writelines(f"{line}\n" for line in (lines if not have else lines[1:]) if line not in have)
 
 
 def _merge_entries(root: Path, results: list[dict]) -> None:

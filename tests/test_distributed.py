@@ -182,3 +182,10 @@ def test_a_rerun_stage_whose_outputs_did_not_change_spares_its_readers():
     assert distributed._outputs_changed({"entry": new_x}, entry, {"data/x"})
     assert distributed._outputs_changed({"entry": new_x}, entry, {"data"})  # a folder that holds it
     assert distributed._outputs_changed({"entry": entry}, None, {"data/x"})
+
+
+def test_stage_times_reach_the_workspace_once(tmp_path):
+    header, row, other = "stage,seconds,outcome,finished_utc", "a,1.0,done,t1", "b,2.0,done,t2"
+    distributed._add_times(tmp_path, [[header, row]])
+    distributed._add_times(tmp_path, [[header, row], [header, other]])  # `collect` after `run`: a again
+    assert (tmp_path / ".cdpc" / "stage_times.csv").read_text().splitlines() == [header, row, other]
