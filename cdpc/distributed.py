@@ -233,10 +233,13 @@ def _add_times(root: Path, logs: list[list[str]]) -> None:
     here; a row it has already (`collect` after `run`) is not added again."""
     path = root / TIMES_FILE
     path.parent.mkdir(parents=True, exist_ok=True)
-    for lines in (log for log in logs if log):
-        have = set(_lines(path))
-        with path.open("a") as out:
-            out.writelines(f"{line}\n" for line in (lines if not have else lines[1:]) if line not in have)
+    have, new = set(_lines(path)), []  # the header too: written once, by the first log
+    for line in (line for log in logs for line in log):
+        if line not in have:
+            have.add(line)
+            new.append(line)
+    with path.open("a") as out:
+        out.writelines(f"{line}\n" for line in new)
 
 
 def _merge_entries(root: Path, results: list[dict]) -> None:
