@@ -7,7 +7,9 @@
 # sac_off_tr (SAC-Off-TR) read its stored rewards; the learners write the same bytes with those
 # rewards zeroed (tests/test_firewall_stages.py: models, decoder, baselines, dcc, cmd, naive_cdpc).
 # A stage's `meta` is read by the runners, never by DVC: default_minutes (stage.check_inputs) and,
-# for cdpc.distributed, cpus (default 1) and gpu (true: it uses a GPU where the engine has one).
+# for cdpc.distributed, cpus (the cores a stage takes: default 1; all: a whole machine's, for the evaluation
+# stages, whose lockstep batches run on every core as under dvc repro, cdpc.threads) and gpu (true: it uses a
+# GPU where the engine has one).
 stages:
   gridworld:
     cmd: python -m cdpc.stage gridworld
@@ -379,7 +381,7 @@ stages:
       task: ${study.tasks}
       seed: ${study.seeds}
     cmd: python -m cdpc.stage evaluate ${item.task}/${item.seed}
-    meta: {default_minutes: 2.2}   # rough wall time, default profile (stage.check_inputs)
+    meta: {default_minutes: 2.2, cpus: all}   # rough wall time, default profile (stage.check_inputs); cpus all: lockstep evaluation takes every core, as under dvc repro (cdpc.threads)
     deps:
       - notebooks/evaluate.py
       - cdpc/__init__.py
@@ -925,7 +927,7 @@ stages:
       seed: ${sweeps.planner_noise.seeds}
       value: ${sweeps.planner_noise.values}
     cmd: python -m cdpc.stage sweep_planner planner_noise/${item.task}/${item.seed}/${item.value}
-    meta: {default_minutes: 0.3}   # rough wall time, default profile (stage.check_inputs)
+    meta: {default_minutes: 0.3, cpus: all}   # rough wall time, default profile (stage.check_inputs); cpus all: lockstep evaluation takes every core, as under dvc repro (cdpc.threads)
     deps: &sweep_deps
       - notebooks/sweep_planner.py
       - cdpc/__init__.py
@@ -979,7 +981,7 @@ stages:
       seed: ${sweeps.planner_init_std.seeds}
       value: ${sweeps.planner_init_std.values}
     cmd: python -m cdpc.stage sweep_planner planner_init_std/${item.task}/${item.seed}/${item.value}
-    meta: {default_minutes: 0.3}   # rough wall time, default profile (stage.check_inputs)
+    meta: {default_minutes: 0.3, cpus: all}   # rough wall time, default profile (stage.check_inputs); cpus all: lockstep evaluation takes every core, as under dvc repro (cdpc.threads)
     deps: *sweep_deps
     params:
       - sweeps.planner_init_std.key
@@ -1202,7 +1204,7 @@ stages:
       task: ${data_sweeps.expert_share.tasks}
       seed: ${data_sweeps.expert_share.seeds}
     <<: &condition_evaluate
-      meta: {default_minutes: 2.2}   # rough wall time, default profile (stage.check_inputs)
+      meta: {default_minutes: 2.2, cpus: all}   # rough wall time, default profile (stage.check_inputs); cpus all: lockstep evaluation takes every core, as under dvc repro (cdpc.threads)
       cmd: python -m cdpc.stage evaluate ${item.task}/${item.seed} --condition ${item.sweep}/${item.value}
       deps:
         - notebooks/evaluate.py
@@ -1647,7 +1649,7 @@ stages:
       seed: ${model_noise.seeds}
       alpha: ${model_noise.alphas}
     cmd: python -m cdpc.stage model_noise ${item.task}/${item.seed}/${item.alpha}
-    meta: {default_minutes: 0.5}   # rough wall time, default profile (stage.check_inputs)
+    meta: {default_minutes: 0.5, cpus: all}   # rough wall time, default profile (stage.check_inputs); cpus all: lockstep evaluation takes every core, as under dvc repro (cdpc.threads)
     deps:
       - notebooks/model_noise.py
       - cdpc/__init__.py

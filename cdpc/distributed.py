@@ -12,7 +12,8 @@ DVC keeps doing all of a stage's work; Ray only decides where and when. `run`:
    which stages are up to date; their cached outputs are pushed to the **DVC remote**;
 3. submits every stage as a **Ray task** whose arguments are the tasks of the stages it reads,
    so that Ray starts it once they have ended (with the CPUs of its dvc.yaml `meta: cpus`,
-   default 1, and a GPU where `meta: gpu` says it can use one and the engine has one). The task
+   default 1, `all` for a whole machine's, and a GPU where `meta: gpu` says it can use one and
+   the engine has one). The task
    clones the snapshot into a checkout kept per stage, brings in the finished stages it reads
    (their dvc.lock entries, their cached outputs pulled from the remote, their uncached ones
    unpacked), runs `dvc repro --single-item`, pushes the outputs and packs the uncached ones
@@ -27,7 +28,8 @@ runner (cdpc.stage) resumes a resumable stage from its checkpoint. A stage that 
 reported with its log, the stages that read it are not started, and independent ones go on.
 Outputs reach the remote and the work dir only once their stage has succeeded (DVC pushes
 from its cache; packs are written whole, then renamed). Running the command again after any
-failure runs what is left: collected stages are up to date in the workspace.
+failure runs what is left: collected stages are up to date in the workspace. One runner at a
+time collects into a workspace; a second is refused.
 
 A stage that is up to date in the workspace but reads a stage that reruns is rerun too when
 the outputs it reads change, and skipped when they come out the same (as `dvc repro` does).
@@ -178,8 +180,12 @@ class StageTask:
     pull: list[str]  # the stages whose cached outputs it reads: pulled into its checkout
 
 
-def plan(workspace: Path, targets: list[str], remote: dict, gpus_available: bool) -> Plan:
-    """DVC's graph of the targets and their upstream stages, and which of them are stale."""
+def plan(workspace: Path, targets: list[str], remote: dict, gpus_available: bool, machine_cpus: int) -> Plan:
+    """DVC's graph of the targets and their upstream stages, and which of them are stale.
+
+    machine_cpus: the CPUs of the engine's largest machine, what `meta: cpus: all` asks for; a
+    stage never asks for more (Ray would wait for ever for a machine that has them).
+    """
     import networkx as nx
     from dvc.utils.serialize import load_yaml
 
@@ -201,12 +207,25 @@ def plan(workspace: Path, targets: list[str], remote: dict, gpus_available: bool
     resources = {}
     for stage in chosen:
         meta = stage.meta or {}
-        resources[stage.addressing] = {"num_cpus": float(meta.get("cpus", 1)),
+        resources[stage.addressing] = {"num_cpus": stage_cpus(stage.addressing, meta.get("cpus", 1), machine_cpus),
                                        "num_gpus": 1.0 if meta.get("gpu") and gpus_available else 0.0}
     lock_path = workspace / LOCK_FILE
     lock = (load_yaml(str(lock_path)) or {}).get("stages", {}) if lock_path.exists() else {}
     cached = {stage.addressing: {str(out.def_path) for out in stage.outs if out.use_cache} for stage in chosen}
     return Plan(upstream, reads, set(changed) & set(upstream), cached, resources, dict(lock))
+
+
+def stage_cpus(address: str, declared, machine_cpus: int) -> int:
+    """The CPUs a stage's task asks for: its `meta: cpus` (a count, or all), at most a machine's.
+
+    Ray gives the task that many torch/OpenMP threads (OMP_NUM_THREADS), so a stage that takes
+    every core under `dvc repro` (cdpc.threads.available_cores) says `all` and gets the same.
+    """
+    if declared == "all":
+        return machine_cpus
+    if isinstance(declared, bool) or not isinstance(declared, int) or declared < 1:
+        raise SystemExit(f"{address}: dvc.yaml meta cpus must be a whole number >= 1 or 'all', got {declared!r}")
+    return min(declared, machine_cpus)
 
 
 def push_up_to_date(workspace: Path, stages: list[str], remote: dict) -> None:
@@ -445,8 +464,34 @@ def _worker_env() -> dict:
     return env
 
 
+@contextlib.contextmanager
+def _only_runner(workspace: Path):
+    """Refuse a second runner on the same workspace: both would merge into its dvc.lock."""
+    import fcntl
+
+    path = workspace / ".dvc" / "tmp" / "cdpc-distributed.lock"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a+") as lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            lock.seek(0)
+            raise SystemExit(f"another cdpc.distributed run is collecting into {workspace} "
+                             f"({lock.read().strip() or 'pid unknown'}); wait for it, or stop it first") from None
+        lock.seek(0)
+        lock.truncate()
+        lock.write(f"pid {os.getpid()} on {socket.gethostname()}")
+        lock.flush()
+        yield
+
+
 def run(workspace: Path, targets: list[str], settings: Settings, address: str | None, workers: int | None) -> int:
     """Every stale stage of the targets, on the engine; collected into the workspace as each ends."""
+    with _only_runner(workspace):
+        return _run(workspace, targets, settings, address, workers)
+
+
+def _run(workspace: Path, targets: list[str], settings: Settings, address: str | None, workers: int | None) -> int:
     import ray
     from tqdm import tqdm
 
@@ -458,7 +503,8 @@ def run(workspace: Path, targets: list[str], settings: Settings, address: str | 
                  logging_level="warning", log_to_driver=False)
     try:
         gpus = ray.cluster_resources().get("GPU", 0) > 0
-        the_plan = plan(workspace, targets, settings.remote, gpus)
+        machine_cpus = max(int(node["Resources"].get("CPU", 0)) for node in ray.nodes() if node["Alive"])
+        the_plan = plan(workspace, targets, settings.remote, gpus, max(machine_cpus, 1))
         commit = snapshot(workspace, settings)
         (settings.work_dir / "runs" / commit).mkdir(parents=True, exist_ok=True)
         (settings.work_dir / "runs" / "latest").write_text(commit)
@@ -545,6 +591,11 @@ def _elapsed(settings: Settings, commit: str, stage: str) -> float:
 
 def collect(workspace: Path, settings: Settings) -> int:
     """The latest run's finished stages into the workspace (what `run` does as each finishes)."""
+    with _only_runner(workspace):
+        return _collect(workspace, settings)
+
+
+def _collect(workspace: Path, settings: Settings) -> int:
     commit = (settings.work_dir / "runs" / "latest").read_text().strip()
     results = [json.loads(path.read_text()) for path in sorted((settings.work_dir / "runs" / commit).glob("*.json"))]
     receive(workspace, results, settings.remote)

@@ -9,6 +9,7 @@ and a rerun finishes the rest only.
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import json
 import shutil
@@ -164,6 +165,17 @@ def test_bad_arguments_are_refused_before_anything_runs(smoke_pipeline, tmp_path
     unknown = run_distributed(project, "run", "--remote", "nowhere")
     assert unknown.returncode != 0 and "--remote 'nowhere': no such DVC remote here" in unknown.stderr
     assert not (project / ".cdpc" / "distributed").exists()
+    lock_file = project / ".dvc" / "tmp" / "cdpc-distributed.lock"
+    lock_file.parent.mkdir(parents=True, exist_ok=True)
+    with open(lock_file, "w") as held:  # as a runner that is collecting into this workspace holds it
+        held.write("pid 123 on elsewhere")
+        held.flush()
+        fcntl.flock(held, fcntl.LOCK_EX)
+        for command in (["run", "--workers", "1"], ["collect"]):
+            second = run_distributed(project, *command)
+            assert second.returncode != 0 and "another cdpc.distributed run is collecting into" in second.stderr \
+                and "pid 123 on elsewhere" in second.stderr, second.stderr[-2000:]
+    assert not (project / ".cdpc" / "distributed").exists()
 
 
 def test_plan_orders_each_stage_after_what_it_reads():
@@ -189,3 +201,38 @@ def test_stage_times_reach_the_workspace_once(tmp_path):
     distributed._add_times(tmp_path, [[header, row]])
     distributed._add_times(tmp_path, [[header, row], [header, other]])  # `collect` after `run`: a again
     assert (tmp_path / ".cdpc" / "stage_times.csv").read_text().splitlines() == [header, row, other]
+
+
+def test_a_stage_gets_the_threads_of_the_cpus_it_declares():
+    """`meta: cpus` becomes the task's CPUs, and Ray gives it as many OpenMP threads: an
+    evaluation stage (`all`) takes every core as under `dvc repro`, where thread counts change
+    the last digits of small-batch policy rollouts (cdpc.threads)."""
+    import ray
+
+    assert distributed.stage_cpus("s", "all", 16) == 16 and distributed.stage_cpus("s", 4, 2) == 2
+    for bad in (0, "2", 1.5, True):
+        try:
+            distributed.stage_cpus("evaluate@t-0", bad, 2)
+        except SystemExit as refused:
+            assert "evaluate@t-0: dvc.yaml meta cpus must be a whole number >= 1 or 'all'" in str(refused)
+        else:
+            raise AssertionError(f"cpus {bad!r} was accepted")
+    ray.init(address="local", num_cpus=2, include_dashboard=False, logging_level="warning", log_to_driver=False)
+    try:
+        @ray.remote
+        def cores() -> int:
+            from cdpc.threads import available_cores
+            return available_cores()
+
+        asked = [distributed.stage_cpus("s", cpus, 2) for cpus in (1, "all")]
+        assert ray.get([cores.options(num_cpus=n).remote() for n in asked]) == [1, 2]
+    finally:
+        ray.shutdown()
+
+
+def test_the_evaluation_stages_take_a_whole_machine():
+    """The stages that only evaluate (lockstep, every core under dvc repro) say so to the runner."""
+    stages = yaml.safe_load((Path(__file__).resolve().parents[1] / "dvc.yaml").read_text())["stages"]
+    whole = {name for name, spec in stages.items() if (spec.get("meta") or {}).get("cpus") == "all"}
+    assert {"evaluate", "expert_share_evaluate", "label_flips_evaluate", "target_size_evaluate",
+            "sweep_planner_noise", "sweep_planner_init_std", "model_noise"} <= whole
