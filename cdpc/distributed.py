@@ -150,22 +150,36 @@ class Plan:
     cached: dict[str, set[str]]  # stage -> its outputs in DVC's cache (the others are files git keeps)
     resources: dict[str, dict]  # stage -> {"num_cpus": .., "num_gpus": ..}
     lock: dict[str, dict]  # the workspace's dvc.lock entries when the run started
+    minutes: dict[str, float] = dataclasses.field(default_factory=dict)  # rough wall times (meta default_minutes)
 
     def order(self) -> list[str]:
-        """The stages, each after those it reads."""
+        """The stages, each after those it reads; of those ready, the one with the longest chain
+        of stages (rough minutes) still to run after it first, so that Ray, which starts tasks
+        that become ready together in the order they were submitted, begins the long chains early."""
+        readers: dict[str, set[str]] = {stage: set() for stage in self.upstream}
+        for stage, ups in self.upstream.items():
+            for up in ups:
+                readers[up].add(stage)
+        chain: dict[str, float] = {}
+
+        def chain_of(stage: str) -> float:
+            if stage not in chain:
+                chain[stage] = self.minutes.get(stage, 1.0) + max(map(chain_of, readers[stage]), default=0.0)
+            return chain[stage]
+
         placed, order = set(), []
         while len(order) < len(self.upstream):
-            for stage in sorted(self.upstream):
-                if stage not in placed and self.upstream[stage] <= placed:
-                    placed.add(stage)
-                    order.append(stage)
+            ready = [stage for stage in self.upstream if stage not in placed and self.upstream[stage] <= placed]
+            stage = min(ready, key=lambda stage: (-chain_of(stage), stage))
+            placed.add(stage)
+            order.append(stage)
         return order
 
     def task(self, stage: str) -> "StageTask":
         reads = sorted(self.upstream[stage])
         pull = [up for up in reads if any(_depends_on(self.reads[stage], out) for out in self.cached[up])]
         return StageTask(stage, stage in self.stale, frozenset(self.reads[stage]), self.lock.get(stage),
-                         {up: self.lock.get(up) for up in reads}, pull)
+                         {up: self.lock.get(up) for up in reads}, pull, int(self.resources[stage]["num_cpus"]))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -178,6 +192,7 @@ class StageTask:
     entry: dict | None  # its dvc.lock entry when the run started
     before: dict[str, dict | None]  # the dvc.lock entries of the stages it reads, when the run started
     pull: list[str]  # the stages whose cached outputs it reads: pulled into its checkout
+    threads: int = 1  # its CPUs: the OpenMP/torch threads its command gets (OMP_NUM_THREADS)
 
 
 def plan(workspace: Path, targets: list[str], remote: dict, gpus_available: bool, machine_cpus: int) -> Plan:
@@ -204,22 +219,32 @@ def plan(workspace: Path, targets: list[str], remote: dict, gpus_available: bool
     reads = {stage.addressing: {str(dep.def_path) for dep in stage.deps} for stage in chosen}
     assert nx.is_directed_acyclic_graph(graph)
     changed = repo.status(targets=targets or None, with_deps=bool(targets))  # one target at a time is slow
-    resources = {}
+    resources, minutes = {}, {}
     for stage in chosen:
         meta = stage.meta or {}
         resources[stage.addressing] = {"num_cpus": stage_cpus(stage.addressing, meta.get("cpus", 1), machine_cpus),
                                        "num_gpus": 1.0 if meta.get("gpu") and gpus_available else 0.0}
+        minutes[stage.addressing] = float(meta.get("default_minutes", 1.0))
     lock_path = workspace / LOCK_FILE
     lock = (load_yaml(str(lock_path)) or {}).get("stages", {}) if lock_path.exists() else {}
     cached = {stage.addressing: {str(out.def_path) for out in stage.outs if out.use_cache} for stage in chosen}
-    return Plan(upstream, reads, set(changed) & set(upstream), cached, resources, dict(lock))
+    return Plan(upstream, reads, set(changed) & set(upstream), cached, resources, dict(lock), minutes)
+
+
+def whole_machine_cpus(largest_machine: int, environ) -> int:
+    """What `meta: cpus: all` asks for: the engine's largest machine's CPUs, at most the
+    OMP_NUM_THREADS of the driver's environment where it sets one, as `dvc repro` run there
+    would take it (cdpc.threads.available_cores)."""
+    share = str(environ.get("OMP_NUM_THREADS", "")).strip()
+    return max(1, min(largest_machine, int(share)) if share.isdigit() and int(share) > 0 else largest_machine)
 
 
 def stage_cpus(address: str, declared, machine_cpus: int) -> int:
     """The CPUs a stage's task asks for: its `meta: cpus` (a count, or all), at most a machine's.
 
-    Ray gives the task that many torch/OpenMP threads (OMP_NUM_THREADS), so a stage that takes
-    every core under `dvc repro` (cdpc.threads.available_cores) says `all` and gets the same.
+    The task's command gets as many OpenMP/torch threads (run_stage sets OMP_NUM_THREADS), so a
+    stage that takes every core under `dvc repro` (cdpc.threads.available_cores) says `all`
+    and gets the same.
     """
     if declared == "all":
         return machine_cpus
@@ -344,7 +369,7 @@ def run_stage(settings: Settings, commit: str, stage: StageTask, env: dict, *ups
         out.write(f"=== {address} on {socket.gethostname()} at {time.strftime('%Y-%m-%d %H:%M:%S')}\n")
         out.flush()
         process = subprocess.Popen([sys.executable, "-m", "cdpc.distributed", "_stage", str(job)], cwd=checkout,
-                                   env={**os.environ, **env}, stdout=out, stderr=subprocess.STDOUT,
+                                   env=_stage_env(env, stage.threads), stdout=out, stderr=subprocess.STDOUT,
                                    start_new_session=True, preexec_fn=_terminate_with_parent)
         (checkout / ".cdpc" / "distributed-attempt.json").write_text(
             json.dumps({"host": socket.gethostname(), "pgid": process.pid}))
@@ -357,6 +382,12 @@ def run_stage(settings: Settings, commit: str, stage: StageTask, env: dict, *ups
     result["seconds"] = time.time() - started
     shutil.rmtree(checkout)  # everything is in the remote and the pack now
     return result
+
+
+def _stage_env(env: dict, threads: int) -> dict:
+    """The stage command's environment: the worker's, the driver's `env`, and its threads said
+    outright (Ray sets OMP_NUM_THREADS only where the worker's environment has none)."""
+    return {**os.environ, **env, "OMP_NUM_THREADS": str(threads)}
 
 
 def _terminate_with_parent() -> None:
@@ -503,8 +534,8 @@ def _run(workspace: Path, targets: list[str], settings: Settings, address: str |
                  logging_level="warning", log_to_driver=False)
     try:
         gpus = ray.cluster_resources().get("GPU", 0) > 0
-        machine_cpus = max(int(node["Resources"].get("CPU", 0)) for node in ray.nodes() if node["Alive"])
-        the_plan = plan(workspace, targets, settings.remote, gpus, max(machine_cpus, 1))
+        largest = max(int(node["Resources"].get("CPU", 0)) for node in ray.nodes() if node["Alive"])
+        the_plan = plan(workspace, targets, settings.remote, gpus, whole_machine_cpus(largest, os.environ))
         commit = snapshot(workspace, settings)
         (settings.work_dir / "runs" / commit).mkdir(parents=True, exist_ok=True)
         (settings.work_dir / "runs" / "latest").write_text(commit)

@@ -185,6 +185,16 @@ def test_plan_orders_each_stage_after_what_it_reads():
     assert order.index("a") < order.index("b") < order.index("c") and sorted(order) == ["a", "b", "c", "d"]
 
 
+def test_plan_submits_the_longest_chain_first():
+    """Of the stages ready together, the one with the most (rough) minutes still after it."""
+    upstream = {"models": set(), "short": {"models"}, "long": {"models"}, "decoder": {"models"},
+                "evaluate": {"decoder"}, "figures": {"short", "long", "evaluate"}}
+    minutes = {"models": 2, "short": 1, "long": 5, "decoder": 1, "evaluate": 3, "figures": 0.5}
+    plan = distributed.Plan(upstream=upstream, reads={}, stale=set(upstream), cached={}, resources={}, lock={},
+                            minutes=minutes)
+    assert plan.order() == ["models", "long", "decoder", "evaluate", "short", "figures"]
+
+
 def test_a_rerun_stage_whose_outputs_did_not_change_spares_its_readers():
     entry = {"outs": [{"path": "data/x", "md5": "1"}, {"path": "data/log.ipynb", "md5": "1"}]}
     new_log = {"outs": [{"path": "data/x", "md5": "1"}, {"path": "data/log.ipynb", "md5": "2"}]}
@@ -203,12 +213,10 @@ def test_stage_times_reach_the_workspace_once(tmp_path):
     assert (tmp_path / ".cdpc" / "stage_times.csv").read_text().splitlines() == [header, row, other]
 
 
-def test_a_stage_gets_the_threads_of_the_cpus_it_declares():
-    """`meta: cpus` becomes the task's CPUs, and Ray gives it as many OpenMP threads: an
-    evaluation stage (`all`) takes every core as under `dvc repro`, where thread counts change
-    the last digits of small-batch policy rollouts (cdpc.threads)."""
-    import ray
-
+def test_a_stage_gets_the_threads_of_the_cpus_it_declares(monkeypatch):
+    """`meta: cpus` becomes the task's CPUs and its command's OpenMP threads: an evaluation
+    stage (`all`) takes every core, as under `dvc repro` in the same shell, where thread counts
+    change the last digits of small-batch policy rollouts (cdpc.threads)."""
     assert distributed.stage_cpus("s", "all", 16) == 16 and distributed.stage_cpus("s", 4, 2) == 2
     for bad in (0, "2", 1.5, True):
         try:
@@ -217,17 +225,17 @@ def test_a_stage_gets_the_threads_of_the_cpus_it_declares():
             assert "evaluate@t-0: dvc.yaml meta cpus must be a whole number >= 1 or 'all'" in str(refused)
         else:
             raise AssertionError(f"cpus {bad!r} was accepted")
-    ray.init(address="local", num_cpus=2, include_dashboard=False, logging_level="warning", log_to_driver=False)
-    try:
-        @ray.remote
-        def cores() -> int:
-            from cdpc.threads import available_cores
-            return available_cores()
-
-        asked = [distributed.stage_cpus("s", cpus, 2) for cpus in (1, "all")]
-        assert ray.get([cores.options(num_cpus=n).remote() for n in asked]) == [1, 2]
-    finally:
-        ray.shutdown()
+    # `all`: the largest machine, capped where the driver's shell caps dvc repro's threads
+    assert distributed.whole_machine_cpus(16, {}) == 16
+    assert distributed.whole_machine_cpus(16, {"OMP_NUM_THREADS": "2"}) == 2
+    assert distributed.whole_machine_cpus(2, {"OMP_NUM_THREADS": "8"}) == 2
+    # said outright to the command, whatever the worker's environment holds (Ray leaves a set one)
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")
+    env = distributed._stage_env({"MUJOCO_GL": "egl"}, 2)
+    assert env["OMP_NUM_THREADS"] == "2" and env["MUJOCO_GL"] == "egl"
+    code = "from cdpc.threads import available_cores; print(available_cores())"
+    seen = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    assert seen.stdout.strip() == "2"
 
 
 def test_the_evaluation_stages_take_a_whole_machine():
