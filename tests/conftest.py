@@ -118,8 +118,14 @@ class SmokePipeline:
     work_dir: Path  # the runner's: its DVC remote holds every stage's cached outputs
 
     def copy(self, dest: Path) -> Path:
-        """A copy of its own to change (the build itself is shared: read it, never write to it)."""
-        shutil.copytree(self.root, dest, symlinks=True)
+        """A copy of its own to change (the build itself is shared: read it, never write to it).
+
+        Not DVC's transient state (.dvc/tmp): a test's `dvc status` in the shared build writes
+        its rwlock, which another worker's copy could catch half-written.
+        """
+        transient = self.root / ".dvc"
+        shutil.copytree(self.root, dest, symlinks=True,
+                        ignore=lambda folder, names: {"tmp"} if Path(folder) == transient else set())
         return dest
 
 
