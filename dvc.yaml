@@ -381,7 +381,7 @@ stages:
       task: ${study.tasks}
       seed: ${study.seeds}
     cmd: python -m cdpc.stage evaluate ${item.task}/${item.seed}
-    meta: {default_minutes: 2.2, cpus: all}   # rough wall time, default profile (stage.check_inputs); cpus all: lockstep evaluation takes every core, as under dvc repro (cdpc.threads)
+    meta: {default_minutes: 2.2, cpus: all}   # rough wall time, default profile (stage.check_inputs); cpus: the header
     deps:
       - notebooks/evaluate.py
       - cdpc/__init__.py
@@ -927,7 +927,7 @@ stages:
       seed: ${sweeps.planner_noise.seeds}
       value: ${sweeps.planner_noise.values}
     cmd: python -m cdpc.stage sweep_planner planner_noise/${item.task}/${item.seed}/${item.value}
-    meta: {default_minutes: 0.3, cpus: all}   # rough wall time, default profile (stage.check_inputs); cpus all: lockstep evaluation takes every core, as under dvc repro (cdpc.threads)
+    meta: {default_minutes: 0.3, cpus: all}   # rough wall time, default profile (stage.check_inputs); cpus: the header
     deps: &sweep_deps
       - notebooks/sweep_planner.py
       - cdpc/__init__.py
@@ -981,7 +981,7 @@ stages:
       seed: ${sweeps.planner_init_std.seeds}
       value: ${sweeps.planner_init_std.values}
     cmd: python -m cdpc.stage sweep_planner planner_init_std/${item.task}/${item.seed}/${item.value}
-    meta: {default_minutes: 0.3, cpus: all}   # rough wall time, default profile (stage.check_inputs); cpus all: lockstep evaluation takes every core, as under dvc repro (cdpc.threads)
+    meta: {default_minutes: 0.3, cpus: all}   # rough wall time, default profile (stage.check_inputs); cpus: the header
     deps: *sweep_deps
     params:
       - sweeps.planner_init_std.key
@@ -1204,7 +1204,7 @@ stages:
       task: ${data_sweeps.expert_share.tasks}
       seed: ${data_sweeps.expert_share.seeds}
     <<: &condition_evaluate
-      meta: {default_minutes: 2.2, cpus: all}   # rough wall time, default profile (stage.check_inputs); cpus all: lockstep evaluation takes every core, as under dvc repro (cdpc.threads)
+      meta: {default_minutes: 2.2, cpus: all}   # rough wall time, default profile (stage.check_inputs); cpus: the header
       cmd: python -m cdpc.stage evaluate ${item.task}/${item.seed} --condition ${item.sweep}/${item.value}
       deps:
         - notebooks/evaluate.py
@@ -1649,7 +1649,7 @@ stages:
       seed: ${model_noise.seeds}
       alpha: ${model_noise.alphas}
     cmd: python -m cdpc.stage model_noise ${item.task}/${item.seed}/${item.alpha}
-    meta: {default_minutes: 0.5, cpus: all}   # rough wall time, default profile (stage.check_inputs); cpus all: lockstep evaluation takes every core, as under dvc repro (cdpc.threads)
+    meta: {default_minutes: 0.5, cpus: all}   # rough wall time, default profile (stage.check_inputs); cpus: the header
     deps:
       - notebooks/model_noise.py
       - cdpc/__init__.py

@@ -40,6 +40,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
+import heapq
 import json
 import os
 import shutil
@@ -167,12 +168,17 @@ class Plan:
                 chain[stage] = self.minutes.get(stage, 1.0) + max(map(chain_of, readers[stage]), default=0.0)
             return chain[stage]
 
-        placed, order = set(), []
-        while len(order) < len(self.upstream):
-            ready = [stage for stage in self.upstream if stage not in placed and self.upstream[stage] <= placed]
-            stage = min(ready, key=lambda stage: (-chain_of(stage), stage))
-            placed.add(stage)
+        waiting_on = {stage: len(ups) for stage, ups in self.upstream.items()}
+        ready = [(-chain_of(stage), stage) for stage, count in waiting_on.items() if count == 0]
+        heapq.heapify(ready)
+        order = []
+        while ready:
+            _, stage = heapq.heappop(ready)
             order.append(stage)
+            for reader in readers[stage]:
+                waiting_on[reader] -= 1
+                if waiting_on[reader] == 0:
+                    heapq.heappush(ready, (-chain_of(reader), reader))
         return order
 
     def task(self, stage: str) -> "StageTask":
@@ -518,11 +524,6 @@ def _only_runner(workspace: Path):
 
 def run(workspace: Path, targets: list[str], settings: Settings, address: str | None, workers: int | None) -> int:
     """Every stale stage of the targets, on the engine; collected into the workspace as each ends."""
-    with _only_runner(workspace):
-        return _run(workspace, targets, settings, address, workers)
-
-
-def _run(workspace: Path, targets: list[str], settings: Settings, address: str | None, workers: int | None) -> int:
     import ray
     from tqdm import tqdm
 
@@ -622,11 +623,6 @@ def _elapsed(settings: Settings, commit: str, stage: str) -> float:
 
 def collect(workspace: Path, settings: Settings) -> int:
     """The latest run's finished stages into the workspace (what `run` does as each finishes)."""
-    with _only_runner(workspace):
-        return _collect(workspace, settings)
-
-
-def _collect(workspace: Path, settings: Settings) -> int:
     commit = (settings.work_dir / "runs" / "latest").read_text().strip()
     results = [json.loads(path.read_text()) for path in sorted((settings.work_dir / "runs" / commit).glob("*.json"))]
     receive(workspace, results, settings.remote)
@@ -679,9 +675,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "run" and args.workers is not None and args.workers < 1:
         parser.error(f"--workers must be at least 1, got {args.workers}")
     settings = _settings(workspace, args.work_dir, args.remote)
-    if args.command == "run":
-        return run(workspace, args.targets, settings, args.address, args.workers)
-    return collect(workspace, settings)
+    with _only_runner(workspace):
+        if args.command == "run":
+            return run(workspace, args.targets, settings, args.address, args.workers)
+        return collect(workspace, settings)
 
 
 if __name__ == "__main__":
