@@ -30,7 +30,8 @@ def test_a_running_dvc_repro_is_named_in_one_line(tmp_path):
     dvc = str(ROOT / ".venv" / "bin" / "dvc")
     (tmp_path / "dvc.yaml").write_text(yaml.safe_dump({"stages": {
         # it runs until the test lets it finish (the file `release`)
-        "slow": {"cmd": "while [ ! -f release ]; do sleep 0.1; done; echo done > slow.txt", "outs": ["slow.txt"]},
+        "slow": {"cmd": "touch started; while [ ! -f release ]; do sleep 0.1; done; echo done > slow.txt",
+                 "outs": ["slow.txt"]},
         "other": {"cmd": "echo other > other.txt", "outs": ["other.txt"]}}}))
     for cmd in (["git", "init", "-q"], [dvc, "init", "-q"], ["git", "add", "-A"], ["git", "commit", "-qm", "init"]):
         subprocess.run(cmd, cwd=tmp_path, check=True, env=env)
@@ -40,7 +41,10 @@ def test_a_running_dvc_repro_is_named_in_one_line(tmp_path):
     try:
         lock = tmp_path / ".dvc" / "tmp" / "rwlock"
         deadline = time.monotonic() + 60
-        while not (lock.is_file() and str(tmp_path / "slow.txt") in lock.read_text()):
+        # its command has started: DVC holds the stage's lock until it ends (before that, it takes
+        # and drops read locks while it checks the stage, and a check could fall in between)
+        while not ((tmp_path / "started").is_file() and lock.is_file()
+                   and str(tmp_path / "slow.txt") in lock.read_text()):
             assert running.poll() is None and time.monotonic() < deadline, "dvc repro never took its lock"
             time.sleep(0.1)
         busy = check(tmp_path)
