@@ -18,8 +18,8 @@ DVC keeps doing all of a stage's work; Ray only decides where and when. `run`:
    (their dvc.lock entries, their cached outputs pulled from the remote, their uncached ones
    unpacked), runs `dvc repro --single-item`, pushes the outputs and packs the uncached ones
    (figures and metrics, which DVC does not store);
-4. **collects** each finished stage into the workspace the same way: its dvc.lock entry merged
-   in, its outputs pulled and unpacked. Every output here is `persist`, which DVC never saves to
+4. **collects** the finished stages into the workspace the same way, every half minute and at
+   the end: their dvc.lock entries merged in, their outputs pulled and unpacked. Every output here is `persist`, which DVC never saves to
    its run-cache, so a stage's own dvc.lock entry is what carries it; afterwards `dvc status` is
    clean and `dvc repro` recomputes nothing.
 
@@ -59,6 +59,10 @@ LOCK_FILE = "dvc.lock"
 REMOTE_NAME = "cdpc-distributed"  # the name the runner gives its remote in every repo it drives
 DEFAULT_WORK_DIR = Path(".cdpc") / "distributed"
 RETRIES = 2  # of a task whose worker died (or whose stage was killed by a signal)
+# Collecting rewrites the workspace's dvc.lock (~1.3 s for the smoke pipeline's, ~6 s for the
+# default profile's 1 MB), whether for one finished stage or for several: so in batches. The
+# finished stages a stopped runner had not collected yet are in its work dir, for `collect`.
+COLLECT_EVERY_S = 30.0
 
 
 class StageFailed(Exception):
@@ -208,7 +212,6 @@ def plan(workspace: Path, targets: list[str], remote: dict, gpus_available: bool
     stage never asks for more (Ray would wait for ever for a machine that has them).
     """
     import networkx as nx
-    from dvc.utils.serialize import load_yaml
 
     repo = _repo(workspace, remote)
     graph = repo.index.graph  # an edge runs from a stage to a stage it reads
@@ -224,17 +227,26 @@ def plan(workspace: Path, targets: list[str], remote: dict, gpus_available: bool
                 for stage in chosen}
     reads = {stage.addressing: {str(dep.def_path) for dep in stage.deps} for stage in chosen}
     assert nx.is_directed_acyclic_graph(graph)
-    changed = repo.status(targets=targets or None, with_deps=bool(targets))  # one target at a time is slow
+    # what `dvc status` does, on the stages collected above (repo.status would collect them again)
+    with repo.lock:
+        changed = {stage.addressing for stage in chosen if stage.status()}
     resources, minutes = {}, {}
     for stage in chosen:
         meta = stage.meta or {}
         resources[stage.addressing] = {"num_cpus": stage_cpus(stage.addressing, meta.get("cpus", 1), machine_cpus),
                                        "num_gpus": 1.0 if meta.get("gpu") and gpus_available else 0.0}
         minutes[stage.addressing] = float(meta.get("default_minutes", 1.0))
-    lock_path = workspace / LOCK_FILE
-    lock = (load_yaml(str(lock_path)) or {}).get("stages", {}) if lock_path.exists() else {}
+    lock = _lock_entries(workspace)
     cached = {stage.addressing: {str(out.def_path) for out in stage.outs if out.use_cache} for stage in chosen}
-    return Plan(upstream, reads, set(changed) & set(upstream), cached, resources, dict(lock), minutes)
+    return Plan(upstream, reads, changed, cached, resources, dict(lock), minutes)
+
+
+def _lock_entries(workspace: Path) -> dict[str, dict]:
+    """The workspace's dvc.lock entries, by stage ({} where it has none)."""
+    from dvc.utils.serialize import load_yaml
+
+    path = workspace / LOCK_FILE
+    return (load_yaml(str(path)) or {}).get("stages", {}) if path.exists() else {}
 
 
 def whole_machine_cpus(largest_machine: int, environ) -> int:
@@ -293,18 +305,28 @@ def _add_times(root: Path, logs: list[list[str]]) -> None:
 
 
 def _merge_entries(root: Path, results: list[dict]) -> None:
-    """The stages' entries, as DVC wrote them where they ran, into root's dvc.lock."""
-    from dvc.utils.serialize import modify_yaml
+    """The stages' entries, as DVC wrote them where they ran, into root's dvc.lock.
 
-    with modify_yaml(str(root / LOCK_FILE)) as lock:
-        lock.setdefault("schema", "2.0")
-        stages = lock.setdefault("stages", {})
-        for result in results:
-            stages[result["address"]] = result["entry"]
+    Read with DVC's plain YAML loader and written with its dumper: the same bytes as DVC's
+    round-trip editing (which keeps comments a dvc.lock never has) in half the time, ~1.3 s for
+    the smoke pipeline's 210 KB against 2.7, paid once per finished stage.
+    """
+    from dvc.utils.serialize import dump_yaml, load_yaml
+
+    path = root / LOCK_FILE
+    lock = load_yaml(str(path)) if path.exists() else {}
+    lock.setdefault("schema", "2.0")
+    stages = lock.setdefault("stages", {})
+    for result in results:
+        stages[result["address"]] = result["entry"]
+    partial = path.with_name(path.name + ".partial")
+    dump_yaml(str(partial), lock)
+    os.replace(partial, path)  # a runner killed meanwhile leaves the old dvc.lock, never half of one
 
 
 def _pull(repo, stages: list[str]) -> None:
-    """The stages' cached outputs from the remote (DVC parses its files once per target: slow)."""
+    """The stages' cached outputs from the remote (DVC parses dvc.yaml and dvc.lock once per
+    target, ~1 s each in the smoke pipeline: output paths as targets are no faster)."""
     if stages:
         repo.pull(targets=stages, force=True)
 
@@ -523,7 +545,7 @@ def _only_runner(workspace: Path):
 
 
 def run(workspace: Path, targets: list[str], settings: Settings, address: str | None, workers: int | None) -> int:
-    """Every stale stage of the targets, on the engine; collected into the workspace as each ends."""
+    """Every stale stage of the targets, on the engine; collected into the workspace as they end."""
     import ray
     from tqdm import tqdm
 
@@ -549,8 +571,8 @@ def run(workspace: Path, targets: list[str], settings: Settings, address: str | 
 
 def _drive(ray, tqdm, workspace: Path, the_plan: Plan, settings: Settings, commit: str) -> int:
     """Every stage submitted at once, each with the tasks of the stages it reads as arguments, so
-    that Ray starts it when they have ended (and fails it, unstarted, when one failed); each
-    stage collected into the workspace as it ends."""
+    that Ray starts it when they have ended (and fails it, unstarted, when one failed); the
+    finished stages collected into the workspace every COLLECT_EVERY_S and at the end."""
     task = ray.remote(max_retries=RETRIES, retry_exceptions=[StageKilled])(run_stage)
     env, order = _worker_env(), the_plan.order()
     refs = {}  # stage -> its task; None for one that is up to date and reads no stage that may rerun
@@ -564,6 +586,7 @@ def _drive(ray, tqdm, workspace: Path, the_plan: Plan, settings: Settings, commi
     pending = {ref: stage for stage, ref in refs.items() if ref is not None}
     finished: dict[str, dict | None] = {stage: None for stage, ref in refs.items() if ref is None}  # None: not run
     failed: dict[str, str] = {}
+    uncollected, collected_at = [], time.time()
     # A terminal gets a live line; a log file one every half minute.
     bar = tqdm(total=len(order), initial=len(finished), desc="stages", unit="stage", dynamic_ncols=True,
                mininterval=0.5 if sys.stderr.isatty() else 30)
@@ -588,7 +611,10 @@ def _drive(ray, tqdm, workspace: Path, the_plan: Plan, settings: Settings, commi
                     ran.append(result)
                     tqdm.write(f"Ran stage '{stage}' in {result['seconds']:.0f} s")
             bar.update()
-        receive(workspace, ran, settings.remote)
+        uncollected += ran
+        if uncollected and (not pending or time.time() - collected_at >= COLLECT_EVERY_S):
+            receive(workspace, uncollected, settings.remote)
+            uncollected, collected_at = [], time.time()
         bar.set_postfix_str(_live_view(the_plan, set(pending.values()), set(finished), failed, settings, commit),
                             refresh=sys.stderr.isatty())  # a log file: at the bar's own pace
     bar.close()
@@ -622,11 +648,15 @@ def _elapsed(settings: Settings, commit: str, stage: str) -> float:
 
 
 def collect(workspace: Path, settings: Settings) -> int:
-    """The latest run's finished stages into the workspace (what `run` does as each finishes)."""
+    """The latest run's finished stages into the workspace (what `run` does as they finish),
+    but for those it has already: their dvc.lock entry is the run's (`dvc checkout` restores
+    their outputs if they were deleted since)."""
     commit = (settings.work_dir / "runs" / "latest").read_text().strip()
     results = [json.loads(path.read_text()) for path in sorted((settings.work_dir / "runs" / commit).glob("*.json"))]
-    receive(workspace, results, settings.remote)
-    print(f"collected {len(results)} stages of run {commit[:10]}")
+    here = _lock_entries(workspace)
+    new = [result for result in results if here.get(result["address"]) != result["entry"]]
+    receive(workspace, new, settings.remote)
+    print(f"collected {len(new)} stages of run {commit[:10]} ({len(results) - len(new)} were collected already)")
     return 0
 
 

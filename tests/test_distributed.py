@@ -66,10 +66,35 @@ def test_collect_brings_a_finished_run_into_a_workspace(smoke_pipeline, tmp_path
     collected = run_distributed(project, "collect", "--work-dir", str(smoke_pipeline.work_dir),
                                 "--remote", str(smoke_pipeline.work_dir / "remote"))
     assert collected.returncode == 0, collected.stderr[-3000:]
-    assert collected.stdout.startswith(f"collected {len(lock['stages']) + 1} stages of run ")
+    # the one stage it lacks; the others' entries are the run's already
+    assert collected.stdout.startswith("collected 1 stages of run ")
+    assert f"({len(lock['stages'])} were collected already)" in collected.stdout
     assert lock_entry(project, stage) == entry
     assert {path: (project / path).read_bytes() for path in outputs} == outputs
     assert "Data and pipelines are up to date." in dvc(project, "status")
+
+
+def test_merged_entries_are_the_bytes_dvc_writes(tmp_path):
+    """The runner's dvc.lock merge (a plain load and DVC's dumper) writes what DVC's own
+    round-trip edit of the file would."""
+    from dvc.utils.serialize import dump_yaml, modify_yaml
+
+    entry = {"cmd": "python -m cdpc.stage claims --condition target_size/4000 and a long line to be wrapped",
+             "deps": [{"path": "data/notebooks/conditions/target_size/4000/data_target/reacher-3joints.ipynb",
+                       "hash": "md5", "md5": "0" * 32, "size": 3}],
+             "params": {"params.yaml": {"a": 1e-05, "b": "on", "c": [0.1, 2], "d": "2.0"}},
+             "outs": [{"path": "metrics/claims.json", "hash": "md5", "md5": "1" * 32, "size": 4}]}
+    ours, dvcs = tmp_path / "ours", tmp_path / "dvcs"
+    for root in (ours, dvcs):
+        root.mkdir()
+        dump_yaml(str(root / "dvc.lock"), {"schema": "2.0", "stages": {"first": entry}})
+    results = [{"address": "claims", "entry": entry}, {"address": "first", "entry": {**entry, "cmd": "changed"}}]
+    distributed._merge_entries(ours, results)
+    with modify_yaml(str(dvcs / "dvc.lock")) as lock:
+        for result in results:
+            lock["stages"][result["address"]] = result["entry"]
+    assert (ours / "dvc.lock").read_bytes() == (dvcs / "dvc.lock").read_bytes()
+    assert not list(ours.glob("*.partial"))
 
 
 def test_a_sequential_rerun_gives_the_same_outputs(smoke_pipeline, tmp_path):
