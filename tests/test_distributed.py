@@ -103,8 +103,7 @@ def test_a_sequential_rerun_gives_the_same_outputs(smoke_pipeline, tmp_path):
     before = file_hashes(project)
     stages = ("cdpc_figures@reacher-3joints", "candidate_ranking_figure@reacher-3joints", "claims")
     entries = {stage: output_hashes(lock_entry(project, stage)) for stage in stages}
-    for stage in stages:
-        dvc(project, "repro", "--force", "--single-item", stage)
+    dvc(project, "repro", "--force", "--single-item", *stages)  # in this order, one after the other
     assert file_hashes(project) == before
     assert {stage: output_hashes(lock_entry(project, stage)) for stage in stages} == entries
 
