@@ -50,7 +50,7 @@ headline: $(STAMP)
 	$(CHECK_IDLE)
 	$(BIN)/cdpc-profile default --seeds 0 1 2 $(HEADLINE)
 
-## The test suite (smoke profile; both cores, pytest-xdist; 14.8 minutes on a 2-core AMD EPYC in session 16, 16.7 with the set-up).
+## The test suite (smoke profile; both cores, pytest-xdist; 15.1 minutes on a 2-core AMD EPYC in session 17, 17.2 with the set-up).
 test: $(STAMP)
 	$(BIN)/python -m pytest -n 2 --maxschedchunk 1
 
