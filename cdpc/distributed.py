@@ -19,9 +19,9 @@ DVC keeps doing all of a stage's work; Ray only decides where and when. `run`:
    unpacked), runs `dvc repro --single-item`, pushes the outputs and packs the uncached ones
    (figures and metrics, which DVC does not store);
 4. **collects** the finished stages into the workspace the same way, every half minute and at
-   the end: their dvc.lock entries merged in, their outputs pulled and unpacked. Every output here is `persist`, which DVC never saves to
-   its run-cache, so a stage's own dvc.lock entry is what carries it; afterwards `dvc status` is
-   clean and `dvc repro` recomputes nothing.
+   the end: their dvc.lock entries merged in, their outputs pulled and unpacked. Every output
+   here is `persist`, which DVC never saves to its run-cache, so a stage's own dvc.lock entry is
+   what carries it; afterwards `dvc status` is clean and `dvc repro` recomputes nothing.
 
 Faults. A worker that dies mid-stage is retried by Ray in the same checkout, where the stage's
 runner (cdpc.stage) resumes a resumable stage from its checkpoint. A stage that fails is
@@ -59,7 +59,7 @@ LOCK_FILE = "dvc.lock"
 REMOTE_NAME = "cdpc-distributed"  # the name the runner gives its remote in every repo it drives
 DEFAULT_WORK_DIR = Path(".cdpc") / "distributed"
 RETRIES = 2  # of a task whose worker died (or whose stage was killed by a signal)
-# Collecting rewrites the workspace's dvc.lock (~1.3 s for the smoke pipeline's, ~6 s for the
+# Collecting rewrites the workspace's dvc.lock (~1.3 s for the smoke pipeline's, ~7 s for the
 # default profile's 1 MB), whether for one finished stage or for several: so in batches. The
 # finished stages a stopped runner had not collected yet are in its work dir, for `collect`.
 COLLECT_EVERY_S = 30.0
@@ -308,8 +308,8 @@ def _merge_entries(root: Path, results: list[dict]) -> None:
     """The stages' entries, as DVC wrote them where they ran, into root's dvc.lock.
 
     Read with DVC's plain YAML loader and written with its dumper: the same bytes as DVC's
-    round-trip editing (which keeps comments a dvc.lock never has) in half the time, ~1.3 s for
-    the smoke pipeline's 210 KB against 2.7, paid once per finished stage.
+    round-trip editing (which keeps comments a dvc.lock never has) in half the time: ~1.3 s for
+    the smoke pipeline's 210 KB against 2.7, ~7 s for the default profile's 1 MB against 13.7.
     """
     from dvc.utils.serialize import dump_yaml, load_yaml
 
