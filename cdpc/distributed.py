@@ -28,8 +28,9 @@ runner (cdpc.stage) resumes a resumable stage from its checkpoint. A stage that 
 reported with its log, the stages that read it are not started, and independent ones go on.
 Outputs reach the remote and the work dir only once their stage has succeeded (DVC pushes
 from its cache; packs are written whole, then renamed). Running the command again after any
-failure runs what is left: collected stages are up to date in the workspace. One runner at a
-time collects into a workspace; a second is refused.
+failure runs what is left: collected stages are up to date in the workspace, and those a stopped
+head had finished but not collected yet are collected first. One runner at a time collects into
+a workspace; a second is refused.
 
 A stage that is up to date in the workspace but reads a stage that reruns is rerun too when
 the outputs it reads change, and skipped when they come out the same (as `dvc repro` does).
@@ -115,6 +116,31 @@ def _repo(root: Path, remote: dict):
     return Repo(str(root), config=_dvc_config(remote))
 
 
+@contextlib.contextmanager
+def _dvc_files_parsed_once():
+    """Within it, DVC parses each dvc.yaml and dvc.lock once, not once per target.
+
+    For every target it collects (a pull, a push, a stage with its upstream), DVC loads the
+    files afresh: ~0.7 s a target at the smoke pipeline's dvc.lock, several seconds at the
+    default profile's, so a pull of 12 stages took 8.8 s against 0.7 s parsed once. Nothing
+    writes the files inside the block.
+    """
+    from unittest import mock
+
+    import dvc.dvcfile
+
+    load, loaded = dvc.dvcfile.load_file, {}
+
+    def load_once(repo, path, **kwargs):
+        key = (id(repo), os.fspath(path), repr(sorted(kwargs.items())))
+        if key not in loaded:
+            loaded[key] = load(repo, path, **kwargs)
+        return loaded[key]
+
+    with mock.patch.object(dvc.dvcfile, "load_file", load_once):
+        yield
+
+
 def _git(*args: str, cwd: Path, env: dict | None = None) -> str:
     done = subprocess.run(["git", *args], cwd=cwd, env={**os.environ, **(env or {})}, capture_output=True, text=True)
     if done.returncode != 0:
@@ -188,7 +214,7 @@ class Plan:
     def task(self, stage: str) -> "StageTask":
         reads = sorted(self.upstream[stage])
         pull = [up for up in reads if any(_depends_on(self.reads[stage], out) for out in self.cached[up])]
-        return StageTask(stage, stage in self.stale, frozenset(self.reads[stage]), self.lock.get(stage),
+        return StageTask(stage, stage in self.stale, frozenset(self.reads[stage]),
                          {up: self.lock.get(up) for up in reads}, pull, int(self.resources[stage]["num_cpus"]))
 
 
@@ -199,7 +225,6 @@ class StageTask:
     address: str
     stale: bool  # not up to date in the workspace when the run started
     reads: frozenset[str]  # the paths it depends on
-    entry: dict | None  # its dvc.lock entry when the run started
     before: dict[str, dict | None]  # the dvc.lock entries of the stages it reads, when the run started
     pull: list[str]  # the stages whose cached outputs it reads: pulled into its checkout
     threads: int = 1  # its CPUs: the OpenMP/torch threads its command gets (OMP_NUM_THREADS)
@@ -217,9 +242,9 @@ def plan(workspace: Path, targets: list[str], remote: dict, gpus_available: bool
     graph = repo.index.graph  # an edge runs from a stage to a stage it reads
     if targets:
         chosen = set()
-        for target in targets:
-            for stage in repo.stage.collect(target, with_deps=True):
-                chosen.add(stage)
+        with _dvc_files_parsed_once():
+            for target in targets:
+                chosen.update(repo.stage.collect(target, with_deps=True))
     else:
         chosen = set(graph.nodes)
     chosen = {stage for stage in chosen if stage.cmd}  # not .dvc files: nothing to run
@@ -275,7 +300,8 @@ def push_up_to_date(workspace: Path, stages: list[str], remote: dict) -> None:
     """The cached outputs of the up-to-date stages, for the workers that read them."""
     repo = _repo(workspace, remote)
     if stages and Path(remote["url"]) != Path(repo.cache.local_cache_dir):  # the default: there already
-        repo.push(targets=stages)
+        with _dvc_files_parsed_once():
+            repo.push(targets=stages)
 
 
 def receive(root: Path, results: list[dict], remote: dict) -> None:
@@ -325,10 +351,10 @@ def _merge_entries(root: Path, results: list[dict]) -> None:
 
 
 def _pull(repo, stages: list[str]) -> None:
-    """The stages' cached outputs from the remote (DVC parses dvc.yaml and dvc.lock once per
-    target, ~1 s each in the smoke pipeline: output paths as targets are no faster)."""
+    """The stages' cached outputs from the remote."""
     if stages:
-        repo.pull(targets=stages, force=True)
+        with _dvc_files_parsed_once():
+            repo.pull(targets=stages, force=True)
 
 
 def _unpack(root: Path, results: list[dict]) -> None:
@@ -445,16 +471,15 @@ def _stop_earlier_attempt(checkout: Path, patience_s: float = 60.0) -> None:
 
 
 def _checkout_lock(stage: StageTask, inputs: list[dict]) -> dict:
-    """The dvc.lock of a stage's checkout: its entry and those of the stages it reads, no more.
+    """The dvc.lock a stage's checkout starts with: the entries of the stages it pulls, no more.
 
-    DVC parses the whole of dvc.lock for each target it collects (~1-2 s for the study's 125 KB,
-    several times per stage); DVC needs no other entry to run, pull and push this stage.
+    DVC needs them only to pull those stages' outputs (the others' reach the checkout in git or
+    in packs), and it parses and round-trips the whole file for each target it collects and when
+    it records the stage (`_stage_in_checkout` empties it before that).
     """
-    stages = {up: entry for up, entry in stage.before.items() if entry}  # as in the workspace
-    stages.update({result["address"]: result["entry"] for result in inputs})  # rerun in this run
-    if stage.entry:
-        stages[stage.address] = stage.entry
-    return {"schema": "2.0", "stages": stages}
+    entries = {up: entry for up, entry in stage.before.items() if entry}  # as in the workspace
+    entries.update({result["address"]: result["entry"] for result in inputs})  # rerun in this run
+    return {"schema": "2.0", "stages": {up: entries[up] for up in stage.pull if up in entries}}
 
 
 def _lines(path: Path) -> list[str]:
@@ -488,11 +513,14 @@ def _stage_in_checkout(job_file: Path) -> None:
     repo = _repo(root, job["remote"])
     _pull(repo, job["pull"])  # of every stage it reads: the snapshot's dvc.lock has those that did not rerun
     _unpack(root, job["inputs"])  # the snapshot's git files have those of the others
+    # DVC round-trips the whole dvc.lock to record the stage (~0.3 ms a YAML node: ~1 s for a smoke
+    # stage that pulls two others, far more for one that reads a hundred): with none left, it writes
+    # the stage's entry alone. Without an entry of its own the stage always runs, as it should here.
+    dump_yaml(str(root / LOCK_FILE), {"schema": "2.0", "stages": {}})
     took("inputs")
-    ran = repo.reproduce(targets=[address], single_item=True)  # [] if a killed attempt had finished it
+    (done,) = repo.reproduce(targets=[address], single_item=True)
     took("dvc repro")
     repo.push(targets=[address])
-    (done,) = ran or repo.stage.collect(address)
     uncached = sorted(str(out.def_path) for out in done.outs if not out.use_cache)
     pack = Path(job["pack"])
     pack.parent.mkdir(parents=True, exist_ok=True)
@@ -556,6 +584,12 @@ def run(workspace: Path, targets: list[str], settings: Settings, address: str | 
         ray.init(address="local", num_cpus=workers or os.cpu_count(), include_dashboard=False,
                  logging_level="warning", log_to_driver=False)
     try:
+        # What an earlier run finished but had not collected when its head stopped (the live
+        # view's "done" in the last half minute): collected here, so that it does not run again.
+        commit, left_over, _ = _left_over(workspace, settings)
+        if left_over:
+            receive(workspace, left_over, settings.remote)
+            print(f"collected {len(left_over)} finished stages that run {commit[:10]} had not")
         gpus = ray.cluster_resources().get("GPU", 0) > 0
         largest = max(int(node["Resources"].get("CPU", 0)) for node in ray.nodes() if node["Alive"])
         the_plan = plan(workspace, targets, settings.remote, gpus, whole_machine_cpus(largest, os.environ))
@@ -650,14 +684,42 @@ def _elapsed(settings: Settings, commit: str, stage: str) -> float:
 def collect(workspace: Path, settings: Settings) -> int:
     """The latest run's finished stages into the workspace (what `run` does as they finish),
     but for those it has already: their dvc.lock entry is the run's (`dvc checkout` restores
-    their outputs if they were deleted since)."""
-    commit = (settings.work_dir / "runs" / "latest").read_text().strip()
-    results = [json.loads(path.read_text()) for path in sorted((settings.work_dir / "runs" / commit).glob("*.json"))]
-    here = _lock_entries(workspace)
-    new = [result for result in results if here.get(result["address"]) != result["entry"]]
+    their outputs if they were deleted since), or a newer one (see `_left_over`)."""
+    commit, new, collected = _left_over(workspace, settings)
+    if commit is None:
+        raise SystemExit(f"no run to collect in {settings.work_dir}")
     receive(workspace, new, settings.remote)
-    print(f"collected {len(new)} stages of run {commit[:10]} ({len(results) - len(new)} were collected already)")
+    print(f"collected {len(new)} stages of run {commit[:10]} ({collected} were collected already)")
     return 0
+
+
+def _left_over(workspace: Path, settings: Settings) -> tuple[str | None, list[dict], int]:
+    """The latest run's commit, the results of its finished stages the workspace lacks, and how
+    many it has: (None, [], 0) where no run has started.
+
+    A stage's result is left out where the workspace's entry is the result's, and where it is
+    neither the result's nor the one that run started from: the stage has run here since.
+    """
+    latest = settings.work_dir / "runs" / "latest"
+    if not latest.exists():
+        return None, [], 0
+    commit = latest.read_text().strip()
+    results = [json.loads(path.read_text()) for path in sorted((settings.work_dir / "runs" / commit).glob("*.json"))]
+    if not results:
+        return commit, [], 0
+    here, then = _lock_entries(workspace), _snapshot_lock_entries(settings, commit)
+    new = [result for result in results
+           if here.get(result["address"]) != result["entry"] and here.get(result["address"]) == then.get(result["address"])]
+    return commit, new, len(results) - len(new)
+
+
+def _snapshot_lock_entries(settings: Settings, commit: str) -> dict[str, dict]:
+    """The dvc.lock entries of a run's snapshot: the workspace's when that run started."""
+    from dvc.utils.serialize import parse_yaml
+
+    shown = subprocess.run(["git", "show", f"{commit}:{LOCK_FILE}"], cwd=settings.snapshots, capture_output=True,
+                           text=True)
+    return (parse_yaml(shown.stdout, LOCK_FILE) or {}).get("stages", {}) if shown.returncode == 0 else {}
 
 
 def _settings(workspace: Path, work_dir: str | None, remote: str | None) -> Settings:

@@ -22,7 +22,7 @@ import psutil
 import yaml
 
 from cdpc import distributed
-from conftest import dvc, run_distributed
+from conftest import dvc, git_init, run_distributed
 
 
 def lock_entry(project: Path, address: str) -> dict:
@@ -97,6 +97,32 @@ def test_merged_entries_are_the_bytes_dvc_writes(tmp_path):
     assert not list(ours.glob("*.partial"))
 
 
+def test_dvc_collects_many_targets_from_one_parse(project_copy):
+    """Within `_dvc_files_parsed_once` DVC loads dvc.yaml once for any number of targets, and
+    collects the same stages as without it."""
+    import dvc.dvcfile
+
+    project = git_init(project_copy())
+    targets = ["models@reacher-3joints-0", "evaluate@reacher-3joints-0", "claims", "gridworld"]
+    load, loads = dvc.dvcfile.load_file, []
+
+    def counted(repo, path, **kwargs):
+        loads.append(path)
+        return load(repo, path, **kwargs)
+
+    dvc.dvcfile.load_file = counted
+    try:
+        repo = distributed._repo(project, {"url": str(project / "remote")})
+        plain = [[stage.addressing for stage in repo.stage.collect(target)] for target in targets]
+        assert len(loads) == len(targets)
+        loads.clear()
+        with distributed._dvc_files_parsed_once():
+            once = [[stage.addressing for stage in repo.stage.collect(target)] for target in targets]
+    finally:
+        dvc.dvcfile.load_file = load
+    assert len(loads) == 1 and once == plain == [[target] for target in targets]
+
+
 def test_a_sequential_rerun_gives_the_same_outputs(smoke_pipeline, tmp_path):
     """`dvc repro --force` of runner-built stages, one after the other, rewrites the same bytes."""
     project = smoke_pipeline.copy(tmp_path / "project")
@@ -146,7 +172,7 @@ def test_a_failed_stage_is_reported_and_a_rerun_finishes_the_rest(smoke_pipeline
         notebook = project / "notebooks" / f"{stale}.py"
         notebook.write_text(notebook.read_text() + "\n# a comment\n")
     work = tmp_path / "work"
-    entry_before = lock_entry(project, "model_noise_table")
+    entry_before, morphologies_before = lock_entry(project, "model_noise_table"), lock_entry(project, "morphologies")
     failed = run_distributed(project, "run", "--workers", "2", "--work-dir", str(work), "claims", "morphologies")
     assert failed.returncode == 1
     log = work / "logs" / "model_noise_table.log"
@@ -159,9 +185,16 @@ def test_a_failed_stage_is_reported_and_a_rerun_finishes_the_rest(smoke_pipeline
     # (its outputs are pushed only after DVC has committed a successful run).
     assert not list((work / "packs").glob("model_noise_table*")) and not list((work / "runs").rglob("model_noise_table.json"))
     assert lock_entry(project, "model_noise_table") == entry_before
+    # As if the head had stopped before collecting morphologies (it collects every half minute):
+    # its workspace entry as the run found it. The rerun collects it, and does not run it again.
+    lock = yaml.safe_load((project / "dvc.lock").read_text())
+    finished, lock["stages"]["morphologies"] = lock["stages"]["morphologies"], morphologies_before
+    (project / "dvc.lock").write_text(yaml.safe_dump(lock, sort_keys=False))
     figures_notebook.write_text(original + "\n# the failure, fixed\n")
     rerun = run_distributed(project, "run", "--workers", "2", "--work-dir", str(work), "claims", "morphologies")
     assert rerun.returncode == 0, rerun.stdout[-3000:] + rerun.stderr[-3000:]
+    assert "collected 1 finished stages that run " in rerun.stdout
+    assert lock_entry(project, "morphologies") == finished
     ran = {line.split("'")[1] for line in rerun.stdout.splitlines() + rerun.stderr.splitlines()
            if line.startswith("Ran stage '")}
     assert ran == {"model_noise_table", "claims"}
