@@ -50,7 +50,7 @@ headline: $(STAMP)
 	$(CHECK_IDLE)
 	$(BIN)/cdpc-profile default --seeds 0 1 2 $(HEADLINE)
 
-## The test suite (smoke profile; both cores, pytest-xdist; 15.1 minutes on a 2-core AMD EPYC in session 17, 17.2 with the set-up).
+## The test suite (smoke profile; both cores, pytest-xdist; 11.0 minutes on a 2-core AMD EPYC in session 18, 12.8 with the set-up).
 test: $(STAMP)
 	$(BIN)/python -m pytest -n 2 --maxschedchunk 1
 

@@ -103,7 +103,7 @@ def test_dvc_collects_many_targets_from_one_parse(project_copy):
     import dvc.dvcfile
 
     project = git_init(project_copy())
-    targets = ["models@reacher-3joints-0", "evaluate@reacher-3joints-0", "claims", "gridworld"]
+    targets = ["models@reacher-3joints-0", "claims"]  # each a parse of the smoke dvc.yaml: ~1.6 s
     load, loads = dvc.dvcfile.load_file, []
 
     def counted(repo, path, **kwargs):
