@@ -705,11 +705,10 @@ def _left_over(workspace: Path, settings: Settings) -> tuple[str | None, list[di
         return None, [], 0
     commit = latest.read_text().strip()
     results = [json.loads(path.read_text()) for path in sorted((settings.work_dir / "runs" / commit).glob("*.json"))]
-    if not results:
-        return commit, [], 0
-    here, then = _lock_entries(workspace), _snapshot_lock_entries(settings, commit)
-    new = [result for result in results
-           if here.get(result["address"]) != result["entry"] and here.get(result["address"]) == then.get(result["address"])]
+    here = _lock_entries(workspace) if results else {}
+    missing = [result for result in results if here.get(result["address"]) != result["entry"]]
+    then = _snapshot_lock_entries(settings, commit) if missing else {}  # the common case: none missing
+    new = [result for result in missing if here.get(result["address"]) == then.get(result["address"])]
     return commit, new, len(results) - len(new)
 
 

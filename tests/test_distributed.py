@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 
 import psutil
+import pytest
 import yaml
 
 from cdpc import distributed
@@ -233,6 +234,12 @@ def test_bad_arguments_are_refused_before_anything_runs(smoke_pipeline, tmp_path
             assert second.returncode != 0 and "another cdpc.distributed run is collecting into" in second.stderr \
                 and "pid 123 on elsewhere" in second.stderr, second.stderr[-2000:]
     assert not (project / ".cdpc" / "distributed").exists()
+
+
+def test_collect_without_a_run_says_so(tmp_path):
+    settings = distributed.Settings(tmp_path / "work", {"url": str(tmp_path / "remote")})
+    with pytest.raises(SystemExit, match="no run to collect in .*work"):
+        distributed.collect(tmp_path, settings)
 
 
 def test_plan_orders_each_stage_after_what_it_reads():
