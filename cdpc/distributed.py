@@ -121,9 +121,9 @@ def _dvc_files_parsed_once():
     """Within it, DVC parses each dvc.yaml and dvc.lock once, not once per target.
 
     For every target it collects (a pull, a push, a stage with its upstream), DVC loads the
-    files afresh: ~0.7 s a target at the smoke pipeline's dvc.lock, several seconds at the
-    default profile's, so a pull of 12 stages took 8.8 s against 0.7 s parsed once. Nothing
-    writes the files inside the block.
+    files afresh (~0.7 s a target at the smoke pipeline's dvc.lock, more at the default
+    profile's): a pull of 12 stages into the smoke workspace took 9.6 s as a process, 1.9 s
+    with each file parsed once. Nothing writes the files inside the block.
     """
     from unittest import mock
 

@@ -98,7 +98,7 @@ def test_merged_entries_are_the_bytes_dvc_writes(tmp_path):
     assert not list(ours.glob("*.partial"))
 
 
-def test_dvc_collects_many_targets_from_one_parse(project_copy):
+def test_dvc_collects_many_targets_from_one_parse(project_copy, monkeypatch):
     """Within `_dvc_files_parsed_once` DVC loads dvc.yaml once for any number of targets, and
     collects the same stages as without it."""
     import dvc.dvcfile
@@ -111,16 +111,13 @@ def test_dvc_collects_many_targets_from_one_parse(project_copy):
         loads.append(path)
         return load(repo, path, **kwargs)
 
-    dvc.dvcfile.load_file = counted
-    try:
-        repo = distributed._repo(project, {"url": str(project / "remote")})
-        plain = [[stage.addressing for stage in repo.stage.collect(target)] for target in targets]
-        assert len(loads) == len(targets)
-        loads.clear()
-        with distributed._dvc_files_parsed_once():
-            once = [[stage.addressing for stage in repo.stage.collect(target)] for target in targets]
-    finally:
-        dvc.dvcfile.load_file = load
+    monkeypatch.setattr(dvc.dvcfile, "load_file", counted)
+    repo = distributed._repo(project, {"url": str(project / "remote")})
+    plain = [[stage.addressing for stage in repo.stage.collect(target)] for target in targets]
+    assert len(loads) == len(targets)
+    loads.clear()
+    with distributed._dvc_files_parsed_once():
+        once = [[stage.addressing for stage in repo.stage.collect(target)] for target in targets]
     assert len(loads) == 1 and once == plain == [[target] for target in targets]
 
 
