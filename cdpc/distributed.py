@@ -62,7 +62,8 @@ DEFAULT_WORK_DIR = Path(".cdpc") / "distributed"
 RETRIES = 2  # of a task whose worker died (or whose stage was killed by a signal)
 # Collecting rewrites the workspace's dvc.lock (~1.3 s for the smoke pipeline's, ~7 s for the
 # default profile's 1 MB), whether for one finished stage or for several: so in batches. The
-# finished stages a stopped runner had not collected yet are in its work dir, for `collect`.
+# finished stages a stopped runner had not collected yet are in its work dir, where the next
+# `run` or a `collect` finds them (`_left_over`).
 COLLECT_EVERY_S = 30.0
 
 
@@ -577,6 +578,12 @@ def run(workspace: Path, targets: list[str], settings: Settings, address: str | 
     import ray
     from tqdm import tqdm
 
+    # What an earlier run finished but had not collected when its head stopped (the live view's
+    # "done" in its last half minute): collected before anything is planned, so it does not rerun.
+    earlier, left_over, _ = _left_over(workspace, settings)
+    if left_over:
+        receive(workspace, left_over, settings.remote)
+        print(f"collected {len(left_over)} finished stages that run {earlier[:10]} had not")
     if address:
         ray.init(address=address, logging_level="warning", log_to_driver=False)
     else:
@@ -584,12 +591,6 @@ def run(workspace: Path, targets: list[str], settings: Settings, address: str | 
         ray.init(address="local", num_cpus=workers or os.cpu_count(), include_dashboard=False,
                  logging_level="warning", log_to_driver=False)
     try:
-        # What an earlier run finished but had not collected when its head stopped (the live
-        # view's "done" in the last half minute): collected here, so that it does not run again.
-        commit, left_over, _ = _left_over(workspace, settings)
-        if left_over:
-            receive(workspace, left_over, settings.remote)
-            print(f"collected {len(left_over)} finished stages that run {commit[:10]} had not")
         gpus = ray.cluster_resources().get("GPU", 0) > 0
         largest = max(int(node["Resources"].get("CPU", 0)) for node in ray.nodes() if node["Alive"])
         the_plan = plan(workspace, targets, settings.remote, gpus, whole_machine_cpus(largest, os.environ))
